@@ -1,7 +1,8 @@
 """Throughput of the full MI evaluation: fused numba kernels vs plain vectorised numpy.
 
 Full evaluation = transform + project + drop behind/outside + bilinear sample + soft-binned
-joint histogram + KDE smoothing + entropy, on real KITTI scans (drive 0005, both colour
+joint histogram + KDE smoothing + entropy (images as uint16 fixed point in grey-bin units,
+for the kernel and the numpy version alike), on real KITTI scans (drive 0005, both colour
 cameras; frames repeated to reach 10^6 / 10^7 points, every frame with its own image
 buffer). The cost is built by the targetless method's own ``make_cost`` with the ``mi``
 defaults at the finest level, and timed through ``HistogramCost.__call__``, the call the
@@ -17,6 +18,12 @@ it still carries the other jobs' pull on the shared caches and memory. The histo
 alone (``HistogramCost.histograms``: transform, project, sample, vote) is timed too, to show
 what the smoothing, the entropies and the call itself add.
 
+Quantisation: the kernel samples uint16 fixed-point images (2**-10 grey bin) with bilinear
+weights rounded to 2**-8 pixel. At 10^5 points, along a sweep of each axis (+-5 cm,
++-0.5 deg, 21 steps) the benchmark sets the statistic of these histograms beside that of a
+float32 image sampled in float32 (numpy, the same points and smoothing), and reports the
+largest difference and how far the peak of each sweep moves.
+
     python benches/cost_throughput.py [--quick]
 """
 
@@ -31,12 +38,20 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from _shared_data import DATA
-from camlidar.costs.scan_image_cost import HistogramCost, prepare_pairs
+from camlidar.costs.reference import sample_points
+from camlidar.costs.scan_image_cost import (
+    HistogramCost,
+    PreparedPairs,
+    local_contrast,
+    prepare_pairs,
+)
+from camlidar.costs.statistics import score
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.geometry import se3
 from camlidar.io.kitti import read_kitti_raw
@@ -89,6 +104,74 @@ def _gradient_candidates(T: np.ndarray) -> np.ndarray:
             xi[i] = sign * steps[i]
             out.append(se3.se3_exp(xi) @ T)
     return np.stack(out)
+
+
+def _float_histograms(
+    cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: float, T: np.ndarray
+) -> np.ndarray:
+    """(M, bins, bins) soft histograms of ``cost``'s points from float32 images, in float32.
+
+    The cost's grey images (local contrast, blur) in grey-bin units plus one, bilinear in
+    float32, the soft vote split at the float32 fraction: the statistic without the fixed
+    point, for comparison.
+    """
+    ny = cost.bins
+    imgs = []
+    for g in pairs.grey:
+        if float(cfg["contrast_px"]) > 0:
+            g = local_contrast(g, float(cfg["contrast_px"]))
+        if blur > 0:
+            g = cv2.GaussianBlur(g, (0, 0), blur)
+        imgs.append(np.asarray(g, dtype=np.float32) * np.float32(ny - 1) + np.float32(1.0))
+    Tp = pairs.pair_transforms(T)
+    P, xbin, starts = cost._P3.T, cost._xbin, cost._starts
+    out = np.zeros((Tp.shape[0], ny, ny))
+    top = np.nextafter(np.float32(ny), np.float32(0.0))
+    for m in range(Tp.shape[0]):
+        for k in range(pairs.n_pairs):
+            a, b = starts[k], starts[k + 1]
+            ok, _, _, g = sample_points(P[a:b], Tp[m, k], pairs.intr[k], imgs[k])
+            g = np.clip(g, np.float32(1.0), top)
+            j = g.astype(np.int64)
+            f = (g - j.astype(np.float32)).astype(np.float64)
+            row = xbin[a:b][ok].astype(np.int64) * ny
+            h = np.bincount(row + j - 1, weights=1.0 - f, minlength=ny * ny)
+            h += np.bincount(row + j, weights=f, minlength=ny * ny)
+            out[m] += h.reshape(ny, ny)
+    return out
+
+
+def _peak(ts: np.ndarray, s: np.ndarray) -> float:
+    """Abscissa of the parabola through the best sample of ``s`` and its two neighbours."""
+    i = min(max(int(np.argmax(s)), 1), s.size - 2)
+    den = s[i - 1] - 2 * s[i] + s[i + 1]
+    return float(ts[i] + (0.5 * (s[i - 1] - s[i + 1]) / den if den != 0 else 0.0) * (ts[1] - ts[0]))
+
+
+def _quantisation(cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: float,
+                  T0: np.ndarray) -> list[dict]:
+    """Per axis: max |statistic difference|, its share of the sweep's range, peak shift."""
+    steps = np.r_[np.full(3, 0.05), np.full(3, np.radians(0.5))]
+    ts = np.linspace(-1.0, 1.0, 21)
+    rows = []
+    for ax in range(6):
+        Ts = []
+        for t in ts:
+            xi = np.zeros(6)
+            xi[ax] = t * steps[ax]
+            Ts.append(se3.se3_exp(xi) @ T0)
+        T = np.stack(Ts)
+        s_fix = score(cost.smoothed(cost.histograms(T)), cost.statistic)
+        s_flt = score(cost.smoothed(_float_histograms(cost, pairs, cfg, blur, T)), cost.statistic)
+        shift = (_peak(ts, s_fix) - _peak(ts, s_flt)) * steps[ax]
+        rows.append({
+            "axis": "xyz"[ax] if ax < 3 else ("roll", "pitch", "yaw")[ax - 3],
+            "max_abs_diff": float(np.max(np.abs(s_fix - s_flt))),
+            "diff_over_range": float(np.max(np.abs(s_fix - s_flt)) / np.ptp(s_flt)),
+            "peak_shift": float(shift * 1e3 if ax < 3 else np.degrees(shift)),
+            "value": float(s_flt[10]),
+        })
+    return rows
 
 
 def _load() -> float:
@@ -164,6 +247,8 @@ def main() -> int:
                 }
             )
             print(f"  measured {npts:,} points (load {load0:.2f} -> {load1:.2f})", flush=True)
+            if n == sizes[0]:
+                quant = _quantisation(fused, pairs, cfg, blur, obs.nominal)
         # Memory: RSS after many evaluations vs after a few.
         obs, _ = _obs_with_points(base, 10**6)
         cost = make_cost("mi", prepare_pairs(obs, obs.nominal), cfg, blur)
@@ -199,12 +284,27 @@ def main() -> int:
             f"{r['cpu_speedup']:>7.1f}x {r['cpu_13_candidates_Mpt_cand_s']:>16.1f} "
             f"{r['cpu_histogram_only_Mpts_s']:>21.1f}"
         )
+    print(
+        f"quantisation ({rows[0]['points']:,} points, mi): fixed-point image vs float32 image, "
+        "sweeps of +-5 cm / +-0.5 deg"
+    )
+    print(f"{'axis':>6} {'mi':>10} {'max |diff|':>11} {'of range':>9} {'peak shift':>16}")
+    for q in quant:
+        unit = "mm" if q["axis"] in "xyz" else "deg"
+        print(
+            f"{q['axis']:>6} {q['value']:>10.6f} {q['max_abs_diff']:>11.2e} "
+            f"{q['diff_over_range']:>9.2e} {q['peak_shift']:>12.5f} {unit}"
+        )
     print(f"1-minute load average: {load_start:.2f} at the start, {_load():.2f} at the end")
     print(f"max RSS growth over 200 more 13-candidate evaluations: {(rss1 - rss0) / 1024:.1f} MB")
     out = Path(__file__).resolve().parent / "out"
     out.mkdir(exist_ok=True)
     (out / "cost_throughput.json").write_text(
-        json.dumps({"rows": rows, "rss_growth_kb": rss1 - rss0, "quick": args.quick}, indent=1)
+        json.dumps(
+            {"rows": rows, "quantisation": quant, "rss_growth_kb": rss1 - rss0,
+             "quick": args.quick},
+            indent=1,
+        )
     )
     print(f"wrote {out / 'cost_throughput.json'}")
     return 0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from camlidar.costs import projection_kernel as pk
-from camlidar.costs.reference import joint_histogram_numpy
+from camlidar.costs.reference import fixed_point_samples, joint_histogram_numpy, sample_points
 from camlidar.costs.statistics import (
     gaussian_kernel_weights,
     score,
@@ -22,9 +22,10 @@ def _scene(n: int, n_pairs: int, seed: int) -> dict[str, np.ndarray]:
     # Runs of equal reflectivity, as along a lidar ring: many votes hit one cell in a row.
     xb = np.repeat(rng.integers(0, 16, n // 50 + 1), 50)[:n].astype(np.uint8)
     W, H = 40, 30
-    imgs = [(rng.uniform(0, 15, (H, W)) + 1.0).astype(np.float32) for _ in range(n_pairs)]
-    imgs[0][:, :5] = 16.0  # the top grey value
-    imgs[0][:, 5:8] = 1.0  # the bottom one
+    greys = [rng.uniform(0, 1, (H, W)).astype(np.float32) for _ in range(n_pairs)]
+    greys[0][:, :5] = 1.0  # the top grey value
+    greys[0][:, 5:8] = 0.0  # the bottom one
+    imgs = [pk.quantise_image(g, 16) for g in greys]
     starts = np.linspace(0, n, n_pairs + 1).astype(np.int64)
     return {
         "P": P.astype(np.float32),
@@ -37,8 +38,8 @@ def _scene(n: int, n_pairs: int, seed: int) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("soft", [True, False])
 def test_kernel_bit_equal_across_flushes_and_pairs(soft: bool) -> None:
-    # More points than the kernel packs between two flushes, over three pairs.
-    n, n_pairs, M = 150_000, 3, 3
+    # More points than the kernel packs between two flushes (2**18), over three pairs.
+    n, n_pairs, M = 300_000, 3, 3
     s = _scene(n, n_pairs, 7)
     rng = np.random.default_rng(8)
     T = np.stack(
@@ -95,11 +96,13 @@ def test_statistic_kernel_matches_numpy(statistic: str) -> None:
 
 def test_packed_votes_do_not_overflow_between_flushes() -> None:
     # The worst case for the packed int64 votes: every point of more than one flush interval
-    # in one cell, each with the largest fraction (2**23 - 1) * 2**-23. The fraction field
-    # must not carry into the count field before the kernel flushes it.
-    n = (1 << 17) + 3000
-    g = np.float32(2.0) - np.float32(2.0**-23)  # largest float32 below 2: f = 1 - 2**-23
-    img = np.full((30, 40), g, dtype=np.float32)
+    # (2**18 points) in one cell, each with a fraction close to the largest. The fraction
+    # field (44 bits) must not carry into the count before the kernel flushes it: without
+    # the flush these fractions would sum past 2**44.
+    n = (1 << 18) + 3000
+    k = pk.image_frac_bits(8)
+    g = (1 << k) - 1  # grey bin 0 + (2**k - 1) / 2**k: lower bin 0, fraction 1 - 2**-k
+    img = np.full((30, 40), g, dtype=np.uint16)
     P = np.tile(np.array([[0.1, 0.05, 2.0]], dtype=np.float32), (n, 1))
     xb = np.full(n, 3, dtype=np.uint8)
     intr = np.array([12.0, 12.0, 20.0, 15.0], dtype=np.float32)
@@ -110,6 +113,33 @@ def test_packed_votes_do_not_overflow_between_flushes() -> None:
         intr[None], img.reshape(-1), np.zeros(1, dtype=np.int64),
         np.array([[40, 30]], dtype=np.int64), True, hist,
     )  # fmt: skip
+    assert n * (g << 2 * pk.WEIGHT_BITS) > 1 << 44
     ref = joint_histogram_numpy(P, xb, T, intr, img, 8, 8, True)
-    assert hist[0, 3, 0] == n * 2.0**-23 and hist[0, 3, 1] == n * (1.0 - 2.0**-23)
+    assert hist[0, 3, 0] == n * 2.0**-k and hist[0, 3, 1] == n * (1.0 - 2.0**-k)
     assert hist.sum() == n and np.array_equal(hist[0], ref)
+
+
+def test_quantised_image_and_fixed_point_samples() -> None:
+    # The fixed-point image is the grey value in bins to half a quantum, and the integer
+    # bilinear sample is the float one of the same image to the weight rounding (2**-8 px).
+    rng = np.random.default_rng(5)
+    for ny in (2, 64, 65, 256):
+        k = pk.image_frac_bits(ny)
+        assert ((ny - 1) << k) <= 65535 and (k == 10 or ((ny - 1) << (k + 1)) > 65535)
+        grey = rng.uniform(-0.1, 1.1, (30, 40)).astype(np.float32)
+        img = pk.quantise_image(grey, ny)
+        err = img / 2.0**k - np.clip(grey, 0, 1) * (ny - 1)
+        assert np.max(np.abs(err)) <= 2.0 ** -(k + 1) * 1.0001
+        n = 5000
+        P = np.c_[rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(1, 8, n)]
+        P = P.astype(np.float32)
+        intr = np.array([12.0, 12.0, 20.0, 15.0], dtype=np.float32)
+        T = np.eye(4, dtype=np.float32)[:3]
+        ok, u, v, g = fixed_point_samples(P, T, intr, img)
+        ok2, u2, v2, gf = sample_points(P, T, intr, (img / 2.0**k).astype(np.float32))
+        assert np.array_equal(ok, ok2) and ok.sum() > 1000
+        assert np.array_equal(u, u2) and np.array_equal(v, v2)
+        assert g.min() >= 0 and g.max() <= (ny - 1) << (k + 16)
+        # Weight rounding moves the sample by at most 2**-9 px along each axis.
+        slope = (ny - 1) * 2.0  # bins per pixel: bounds the image's steepest step
+        assert np.max(np.abs(g / 2.0 ** (k + 16) - gf)) <= slope * 2.0**-8 + 1e-3

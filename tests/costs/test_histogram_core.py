@@ -50,8 +50,10 @@ def _kernel(P, xb, img, T, nx, ny, soft):
 
 
 def test_hand_computed_histogram() -> None:
-    img = np.ones((4, 4), dtype=np.float32)  # images are in grey-bin units plus one
-    img[:, 2] = 2.0  # column u = 2 has grey bin 1
+    # Images are uint16 fixed point, 2**-k bin units (k = 10 at 2 bins).
+    assert pk.image_frac_bits(2) == 10
+    img = np.zeros((4, 4), dtype=np.uint16)
+    img[:, 2] = 1024  # column u = 2 has grey bin 1
     # At z = 1: u = 10 x. Points at u = 1 (grey 0), u = 2 (grey 1), u = 1.5 (grey 0.5),
     # one behind the camera, one outside the image, one closer than ZMIN.
     P = np.array(
@@ -67,7 +69,7 @@ def test_hand_computed_histogram() -> None:
     )
     xb = np.array([0, 1, 1, 0, 0, 0], dtype=np.uint8)
     soft = joint_histogram_numpy(P, xb, I34, INTR, img, 2, 2, soft=True)
-    assert np.allclose(soft, [[1.0, 0.0], [0.5, 1.5]], atol=1e-6)
+    assert np.array_equal(soft, [[1.0, 0.0], [0.5, 1.5]])
     hard = joint_histogram_numpy(P, xb, I34, INTR, img, 2, 2, soft=False)
     assert np.array_equal(hard, [[1.0, 0.0], [0.0, 2.0]])  # 0.5 rounds up
     for s, ref in ((True, soft), (False, hard)):
@@ -79,8 +81,11 @@ def test_kernel_matches_numpy_reference() -> None:
     n = 20000
     P = np.c_[rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(-1, 8, n)]
     P = P.astype(np.float32)
-    img = (rng.uniform(0, 31, (30, 40)) + 1.0).astype(np.float32)
-    img[:4, :4] = 32.0  # the top value votes wholly into the top bin
+    grey = rng.uniform(0, 1, (30, 40)).astype(np.float32)
+    grey[:4, :4] = 1.0  # the top value votes wholly into the top bin
+    grey[4:8, :4] = 0.0
+    img = pk.quantise_image(grey, 32)
+    assert img.dtype == np.uint16 and img.max() == 31 << pk.image_frac_bits(32)
     xb = rng.integers(0, 32, n).astype(np.uint8)
     intr = np.array([12.0, 12.0, 20.0, 15.0], dtype=np.float32)
     T = np.stack([se3.se3_exp(rng.normal(0, 0.05, 6))[:3] for _ in range(5)]).astype(np.float32)
@@ -101,8 +106,9 @@ def test_kernel_matches_numpy_reference() -> None:
         for m in range(5):
             ref = joint_histogram_numpy(P, xb, T[m], intr, img, 32, 32, soft)
             assert ref.sum() > 1000
-            # Every vote is a multiple of 2**-23, so the sums are exact in any order.
+            # Every vote is a multiple of 2**-26, so the sums are exact in any order.
             assert np.array_equal(hist[m], ref)
+            assert ref[:, -1].sum() > 1 and ref[:, 0].sum() > 1
     w = rng.uniform(0, 1, n).astype(np.float32)
     w[::3] = 0
     out = np.zeros((5, 2))
@@ -112,13 +118,13 @@ def test_kernel_matches_numpy_reference() -> None:
         np.array([0, n], dtype=np.int64),
         T[:, None],
         intr[None],
-        img.reshape(-1),
+        grey.reshape(-1),
         np.array([0], dtype=np.int64),
         np.array([[40, 30]], dtype=np.int64),
         out,
     )
     for m in range(5):
-        s, t = edge_sums_numpy(P, w, T[m], intr, img)
+        s, t = edge_sums_numpy(P, w, T[m], intr, grey)
         assert abs(out[m, 0] - s) < 1e-6 * max(1.0, abs(s)) and abs(out[m, 1] - t) < 1e-6 * t
 
 

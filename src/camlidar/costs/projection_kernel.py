@@ -2,8 +2,9 @@
 
 Layout, chosen for memory traffic: points are float32 in structure-of-arrays form, ``P3``
 (3, N) = x, y, z rows (a vectorisable stream of 12 bytes a point), reflectivity a
-precomputed uint8 bin (1 byte), images float32 already in grey-bin units *plus one*
-(values in [1, ny]; why below). Points of every scan–image pair are concatenated;
+precomputed uint8 bin (1 byte), images uint16 fixed point in grey-bin units (2 bytes a
+pixel, half of float32: an image of 1242 x 375 pixels, 0.9 MB, then fits in a core's L2;
+:func:`quantise_image` makes them). Points of every scan–image pair are concatenated;
 ``starts`` (n_pairs + 1,) delimits them, and each pair has its own transform (per
 candidate), pinhole intrinsics and image (a slice of one flat buffer). Several candidate
 transforms are evaluated in one pass: a chunk of points is read from memory once and
@@ -12,21 +13,25 @@ search needs.
 
 Per chunk and candidate, two stages:
 
-1. projection (branch-free, vectorised by the compiler): pixel index, bilinear fractions
+1. projection (branch-free, vectorised by the compiler): pixel index, bilinear weights
    and histogram row of every point, row -1 for points that do not vote;
-2. gather and vote (scalar): the bilinear sample, the soft bin, one integer add. The image
-   lines of points a little ahead are prefetched into L2 (the images do not fit in cache;
-   without the prefetch this stage waits on memory most of the time; an L2 hint measured
-   faster than an L1 hint at 10**6 points and the same at 10**5 — an L1 hint competes
-   with the 32 kB histogram and the stage-1 buffers for L1).
+2. gather and vote (scalar, integer only): the bilinear sample, the soft bin, one integer
+   add. The image lines of points a little ahead are prefetched into L2 (the images do not
+   all fit in cache; an L2 hint measured faster than an L1 hint, which competes with the
+   histogram and the stage-1 buffers for L1).
 
-Why the +1 offset: a grey value ``g' = g + 1`` in [1, ny] is a float32 multiple of 2**-23,
-so the soft-vote fraction ``f = g' - floor(g')`` and ``1 - f`` are exact multiples of
-2**-23 too, and every histogram sum of them is exact in float64 (up to 2**30 votes a
-cell). The histogram therefore does not depend on the order of the additions: the kernel
-packs a vote into one int64 add (count in the high bits, ``f * 2**23`` in the low bits)
-and the plain numpy reference (:mod:`camlidar.costs.reference`, ``np.bincount``) gets the
-same bits. The projection and the bilinear sample are written out in the same float32
+Fixed point, and why the histogram is exact: an image value is an integer ``I`` in units
+of ``2**-k`` grey bin (``k`` = :func:`image_frac_bits`, 10 for up to 64 bins, so 1/1024 of a
+bin — far finer than 8-bit source images and their noise), in [0, (ny - 1) 2**k]. The
+bilinear weights are integers in units of ``2**-8`` pixel (``a = round(256 * du)`` in
+[0, 256], likewise ``b``), so the sample ``g = sum I * w`` is an exact integer in units of
+``2**-fb`` bin, ``fb = k + 16``, in [0, (ny - 1) 2**fb]: its lower bin is ``g >> fb``, its
+soft-vote fraction the low ``fb`` bits, both exact, with no float-to-int conversion and no
+clamp (the top grey value has fraction 0). The kernel packs a vote into one int64 add
+(count in the high bits, the fraction in the low ones); every histogram sum is an integer
+in units of ``2**-fb``, exact in float64 in any order while a cell has fewer than
+:data:`MAX_VOTES` votes, so the plain numpy reference (:mod:`camlidar.costs.reference`,
+``np.bincount``) gets the same bits. The projection is written out in the same float32
 operation order as the reference; only the fast-math flags that cannot change a finite
 result (no NaN/inf, signed zeros) are enabled — no contraction into fused multiply-adds, no
 reassociation, no approximate reciprocal.
@@ -50,8 +55,11 @@ from numpy.typing import NDArray
 __all__ = [
     "MAX_VOTES",
     "STATISTIC_CODES",
+    "WEIGHT_BITS",
     "ZMIN",
     "edge_kernel",
+    "image_frac_bits",
+    "quantise_image",
     "scan_histogram_kernel",
     "statistic_kernel",
 ]
@@ -59,19 +67,54 @@ __all__ = [
 # Points closer than this in front of the camera do not vote (their projection is unstable).
 ZMIN = np.float32(0.1)
 
-# Exact histogram sums need fewer than 2**30 votes in a cell (see the module docstring).
-MAX_VOTES = 1 << 30
+# Bilinear weights are integers in units of 2**-WEIGHT_BITS pixel.
+WEIGHT_BITS = 8
+
+# At most this many fraction bits below a grey bin in a fixed-point image.
+_MAX_IMAGE_BITS = 10
+
+# Exact histogram sums need fewer than 2**27 votes in a cell: a sum is an integer in units
+# of 2**-fb with fb <= 26, exact in float64 below 2**53 (see the module docstring).
+MAX_VOTES = 1 << 27
 
 # Statistic of :func:`statistic_kernel`: MI, chi-square, 1 - NID.
 STATISTIC_CODES = {"mi": 0, "chi2": 1, "nid": 2}
 
-_CHUNK = 1024  # points a chunk: the stage-1 buffers (16 kB) stay in L1 beside the histogram
-_AHEAD = 64  # prefetch distance in points (enough image lines in flight to hide latency)
-_FLUSH = 1 << 17  # points between flushes: a cell's fraction sum stays < 2**17 * 2**23 = 2**40
-_FRAC_BITS = 23
-_COUNT_ONE = np.int64(1) << 40
-_LOW_MASK = (np.int64(1) << 40) - np.int64(1)
+_CHUNK = 2048  # points a chunk: 32 kB of stage-1 buffers (2048 measured 2-5 % faster than 1024)
+_AHEAD = 128  # prefetch distance in points (enough image lines in flight to hide latency)
+# A packed vote: count at bit 44, fraction (< 2**26) below. Between flushes a cell's
+# fraction sum stays < 2**18 * 2**26 = 2**44 and its count < 2**18 (bits 44..61).
+_COUNT_SHIFT = 44
+_FLUSH = 1 << 18  # points between flushes
+_COUNT_ONE = np.int64(1) << _COUNT_SHIFT
+_LOW_MASK = (np.int64(1) << _COUNT_SHIFT) - np.int64(1)
 _FM = {"nnan", "ninf", "nsz"}
+
+
+@numba.njit(cache=True, nogil=True)
+def image_frac_bits(ny: int) -> int:
+    """Fraction bits ``k`` below a grey bin of an ``ny``-bin fixed-point image.
+
+    The most (up to 10) for which the top value ``(ny - 1) * 2**k`` fits in uint16: 10 up
+    to 64 bins, 9 up to 128, 8 up to 256.
+    """
+    k = _MAX_IMAGE_BITS
+    while ((ny - 1) << k) > 65535:
+        k -= 1
+    return k
+
+
+def quantise_image(grey: NDArray[np.float32], ny: int) -> NDArray[np.uint16]:
+    """(H, W) grey image in [0, 1] -> uint16 fixed point in units of ``2**-k`` grey bin.
+
+    ``I = round(grey * (ny - 1) * 2**k)`` (float32 product, round half to even), clipped to
+    [0, (ny - 1) 2**k], ``k`` = :func:`image_frac_bits` (``ny``); so ``I / 2**k`` is the
+    grey value in bins, [0, ny - 1], within ``2**-(k+1)`` bin. This is the image format of
+    :func:`scan_histogram_kernel` and of the numpy reference.
+    """
+    top = (int(ny) - 1) << int(image_frac_bits(int(ny)))
+    q = np.rint(np.asarray(grey, dtype=np.float32) * np.float32(top))
+    return np.ascontiguousarray(np.clip(q, 0, top).astype(np.uint16))
 
 
 @intrinsic
@@ -114,15 +157,16 @@ def _project_chunk(
     H: int,
     ny: int,
     Q: NDArray[np.int32],
-    A: NDArray[np.float32],
-    B: NDArray[np.float32],
+    A: NDArray[np.int32],
+    B: NDArray[np.int32],
     R: NDArray[np.int32],
 ) -> None:
     """Stage 1 for the points of a chunk (slices, so the loop index starts at 0).
 
     Out: ``Q`` flat pixel index of the top-left bilinear neighbour, ``A``, ``B`` the
-    fractions along u and v, ``R`` the histogram row offset ``xbin * ny`` or -1 when the
-    point is behind the camera or outside the image (its Q, A, B are then harmless).
+    bilinear weights along u and v (units of 2**-WEIGHT_BITS pixel, in [0, 2**WEIGHT_BITS]),
+    ``R`` the histogram row offset ``xbin * ny`` or -1 when the point is behind the camera
+    or outside the image (its Q, A, B are then harmless).
     """
     t00 = Tk[0, 0]
     t01 = Tk[0, 1]
@@ -138,6 +182,8 @@ def _project_chunk(
     t23 = Tk[2, 3]
     zero = np.float32(0.0)
     one = np.float32(1.0)
+    half = np.float32(0.5)
+    wscale = np.float32(1 << WEIGHT_BITS)
     umax = np.float32(W - 1)
     vmax = np.float32(H - 1)
     w32 = np.int32(W)
@@ -159,40 +205,40 @@ def _project_chunk(
         vc = min(max(v, zero), vmax)
         u0 = min(np.int32(uc), u0max)
         v0 = min(np.int32(vc), np.int32(H - 2))
-        A[r] = uc - np.float32(u0)
-        B[r] = vc - np.float32(v0)
+        # Rounded (not truncated) weights: no bias of half a weight step in the position.
+        A[r] = np.int32((uc - np.float32(u0)) * wscale + half)
+        B[r] = np.int32((vc - np.float32(v0)) * wscale + half)
         Q[r] = v0 * w32 + u0
         R[r] = np.int32(xb[r]) * ny32 if ok else np.int32(-1)
 
 
 # Not inlined: as a function of its own the loop keeps its values in registers and the
 # compiler specialises it on ``soft`` and ``ahead`` outside the loop.
-@numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=_FM)
+@numba.njit(cache=True, nogil=True, boundscheck=False)
 def _vote_chunk(
-    im: NDArray[np.float32],
+    im: NDArray[np.uint16],
     W: int,
-    ny: int,
     n: int,
     Q: NDArray[np.int32],
-    A: NDArray[np.float32],
-    B: NDArray[np.float32],
+    A: NDArray[np.int32],
+    B: NDArray[np.int32],
     R: NDArray[np.int32],
     soft: bool,
     ahead: int,
+    fb: int,
     acc: NDArray[np.int64],
 ) -> None:
     """Stage 2: bilinear sample and packed vote of the ``n`` points of a chunk.
 
-    ``ahead`` > 0 prefetches the image lines of the point that many places ahead (the first
-    candidate; the others find the lines in cache); ``Q`` then holds ``n + ahead`` entries.
+    Integer arithmetic only: ``g0``, ``g1`` interpolate along u in units of 2**-(k+8)
+    bin, ``g`` along v in units of 2**-fb. ``ahead`` > 0 prefetches the image lines of
+    the point that many places ahead (the first candidate; the others find the lines in
+    cache); ``Q`` then holds ``n + ahead`` entries.
     """
     ww = np.uint64(W)
     one_u = np.uint64(1)
-    one = np.float32(1.0)
-    top = np.nextafter(np.float32(ny), np.float32(0.0))  # below ny: floor(g) <= ny - 1
-    half = np.float32(0.5)
-    scale = np.float32(1 << _FRAC_BITS)
-    low_mask = np.int64((1 << _FRAC_BITS) - 1)
+    low_mask = (np.int64(1) << fb) - np.int64(1)
+    half = np.int64(1) << (fb - 1)
     for r in range(n):
         if ahead > 0:
             qa = np.uint64(Q[r + ahead])
@@ -202,43 +248,42 @@ def _vote_chunk(
         if row < 0:
             continue
         q = np.uint64(Q[r])
-        a = A[r]
-        b = B[r]
-        i00 = im[q]
-        i01 = im[q + one_u]
-        i10 = im[q + ww]
-        i11 = im[q + ww + one_u]
-        g0 = i00 + a * (i01 - i00)
-        g1 = i10 + a * (i11 - i10)
-        g = g0 + b * (g1 - g0)
-        g = min(max(g, one), top)
+        a = np.int64(A[r])
+        b = np.int64(B[r])
+        i00 = np.int64(im[q])
+        i01 = np.int64(im[q + one_u])
+        i10 = np.int64(im[q + ww])
+        i11 = np.int64(im[q + ww + one_u])
+        g0 = (i00 << WEIGHT_BITS) + (i01 - i00) * a
+        g1 = (i10 << WEIGHT_BITS) + (i11 - i10) * a
+        g = (g0 << WEIGHT_BITS) + (g1 - g0) * b
         if soft:
-            # g * 2**23 is an exact integer: upper bin floor(g) (1..ny-1) in the high bits,
-            # the fraction f * 2**23 in the low 23.
-            gq = np.int64(g * scale)
-            acc[np.uint64(row + (gq >> _FRAC_BITS) - 1)] += _COUNT_ONE + (gq & low_mask)
+            # Lower bin g >> fb (0..ny-1) in the row, the fraction (low fb bits) packed
+            # beside the count.
+            acc[np.uint64(row + (g >> fb))] += _COUNT_ONE + (g & low_mask)
         else:
-            acc[np.uint64(row + np.int64(g + half) - 1)] += _COUNT_ONE
+            acc[np.uint64(row + ((g + half) >> fb))] += _COUNT_ONE
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _flush(acc: NDArray[np.int64], ny: int, hist: NDArray[np.float64]) -> None:
+def _flush(acc: NDArray[np.int64], ny: int, fb: int, hist: NDArray[np.float64]) -> None:
     """Add packed votes ``acc`` (nx * ny,) into ``hist`` (nx, ny) and clear them.
 
     Cell (x, j) of ``acc`` holds the votes whose lower bin is j: their count (high bits)
-    and the sum of their fractions f * 2**23 (low bits); each gave 1 - f to bin j and f to
-    bin j + 1. The sums are integers, so the decoded histogram is exact.
+    and the sum of their fractions f * 2**fb (low bits); each gave 1 - f to bin j and f to
+    bin j + 1 (f = 0 in the top bin). The sums are integers, so the decoded histogram is
+    exact.
     """
     nx = hist.shape[0]
-    inv = 1.0 / float(1 << _FRAC_BITS)
+    inv = 1.0 / float(np.int64(1) << fb)
     for x in range(nx):
         prev = np.int64(0)
         for j in range(ny):
             v = acc[x * ny + j]
             acc[x * ny + j] = 0
-            cnt = v >> 40
+            cnt = v >> _COUNT_SHIFT
             sf = v & _LOW_MASK
-            hist[x, j] += float((cnt << _FRAC_BITS) - sf + prev) * inv
+            hist[x, j] += float((cnt << fb) - sf + prev) * inv
             prev = sf
 
 
@@ -249,7 +294,7 @@ def scan_histogram_kernel(
     starts: NDArray[np.int64],  # (n_pairs + 1,) point offsets of the pairs
     T: NDArray[np.float32],  # (M, n_pairs, 3, 4) candidate T_cam_lidar per pair
     intr: NDArray[np.float32],  # (n_pairs, 4) fx, fy, cx, cy
-    img: NDArray[np.float32],  # flat grey images in bin units plus one, [1, ny]
+    img: NDArray[np.uint16],  # flat fixed-point grey images (quantise_image with ny bins)
     img_off: NDArray[np.int64],  # (n_pairs,) offset of each image in ``img``
     img_wh: NDArray[np.int64],  # (n_pairs, 2) width, height (both >= 2)
     soft: bool,
@@ -257,20 +302,22 @@ def scan_histogram_kernel(
 ) -> None:
     """Accumulate the reflectivity x grey joint histogram of every candidate into ``hist``.
 
-    Soft binning splits a vote between the two grey bins around ``g = g' - 1``: 1 - f to
-    bin floor(g), f to the next (``g'`` is clamped to [1, the float32 below ny], so the top
-    value gives all but one float32 ulp of its vote to the top bin); hard binning votes
-    into the nearest bin. Fewer than :data:`MAX_VOTES` points per call.
+    Soft binning splits a vote between the two grey bins around the bilinear sample ``g``
+    (in bins): 1 - f to bin floor(g), f to the next; hard binning votes into the nearest
+    bin (halves round up). Image values must lie in [0, (ny - 1) 2**k] as
+    :func:`quantise_image` makes them (nothing is clamped). Fewer than :data:`MAX_VOTES`
+    points per call.
     """
     M = T.shape[0]
     ny = hist.shape[2]
+    fb = image_frac_bits(ny) + 2 * WEIGHT_BITS
     n_pairs = starts.shape[0] - 1
     acc = np.zeros((M, hist.shape[1] * ny), dtype=np.int64)
     # _AHEAD entries of tail: the prefetch reads past the chunk without a bounds test (stale
     # entries there are pixel indices too, and a prefetch never faults).
     Q = np.zeros(_CHUNK + _AHEAD, dtype=np.int32)
-    A = np.empty(_CHUNK, dtype=np.float32)
-    B = np.empty(_CHUNK, dtype=np.float32)
+    A = np.empty(_CHUNK, dtype=np.int32)
+    B = np.empty(_CHUNK, dtype=np.int32)
     R = np.empty(_CHUNK, dtype=np.int32)
     X = P3[0]
     Y = P3[1]
@@ -289,7 +336,7 @@ def scan_histogram_kernel(
             n = c1 - c0
             if pending + n > _FLUSH:
                 for m in range(M):
-                    _flush(acc[m], ny, hist[m])
+                    _flush(acc[m], ny, fb, hist[m])
                 pending = 0
             pending += n
             for m in range(M):
@@ -297,9 +344,9 @@ def scan_histogram_kernel(
                     X[c0:c1], Y[c0:c1], Z[c0:c1], xbin[c0:c1], T[m, k],
                     fx, fy, cx, cy, W, H, ny, Q, A, B, R,
                 )  # fmt: skip
-                _vote_chunk(im, W, ny, n, Q, A, B, R, soft, _AHEAD if m == 0 else 0, acc[m])
+                _vote_chunk(im, W, n, Q, A, B, R, soft, _AHEAD if m == 0 else 0, fb, acc[m])
     for m in range(M):
-        _flush(acc[m], ny, hist[m])
+        _flush(acc[m], ny, fb, hist[m])
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)

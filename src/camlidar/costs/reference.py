@@ -1,10 +1,12 @@
 """Plain vectorised numpy versions of the fused kernels (the baseline tests compare against).
 
 Same semantics and the same float32 arithmetic order as
-:mod:`camlidar.costs.projection_kernel`, one candidate at a time. Histogram images are in
-grey-bin units plus one ([1, ny]): every soft vote is then an exact multiple of 2**-23 and
-the float64 sums do not depend on the order of the additions, so ``np.bincount`` here and
-the kernel's packed integer votes give the same bits.
+:mod:`camlidar.costs.projection_kernel`, one candidate at a time. Histogram images are
+uint16 fixed point (:func:`~camlidar.costs.projection_kernel.quantise_image`) and the
+bilinear weights integers, so every sample is an exact integer in units of ``2**-fb`` bin,
+every soft vote an exact multiple of ``2**-fb``, and the float64 sums do not depend on the
+order of the additions: ``np.bincount`` here and the kernel's packed integer votes give the
+same bits.
 """
 
 from __future__ import annotations
@@ -12,9 +14,15 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from camlidar.costs.projection_kernel import ZMIN
+from camlidar.costs.projection_kernel import WEIGHT_BITS, ZMIN, image_frac_bits
 
-__all__ = ["edge_sums_numpy", "joint_histogram_numpy", "nearest_bin", "sample_points"]
+__all__ = [
+    "edge_sums_numpy",
+    "fixed_point_samples",
+    "joint_histogram_numpy",
+    "nearest_bin",
+    "sample_points",
+]
 
 
 def _sample(
@@ -28,17 +36,13 @@ def _sample(
     return ok, g
 
 
-def sample_points(
+def _project(
     P: NDArray[np.float32],
     T: NDArray[np.float32],
     intr: NDArray[np.float32],
-    img: NDArray[np.float32],
-) -> tuple[NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
-    """Which points vote and where: (N,) mask, (n_vote,) u, v (pixels) and image values.
-
-    ``P`` (N, 3) float32 lidar points, ``T`` (3, 4) float32 ``T_cam_lidar`` rows, ``intr``
-    (4,) fx, fy, cx, cy, ``img`` (H, W) float32 — the kernels' exact float32 arithmetic.
-    """
+    shape: tuple[int, ...],
+) -> tuple[NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32], int]:
+    """(N,) mask of points in front and inside an (H, W) image, their (n_vote,) u, v."""
     px, py, pz = P[:, 0], P[:, 1], P[:, 2]
     z = T[2, 0] * px + T[2, 1] * py + T[2, 2] * pz + T[2, 3]
     x = T[0, 0] * px + T[0, 1] * py + T[0, 2] * pz + T[0, 3]
@@ -48,9 +52,24 @@ def sample_points(
         iz = np.float32(1.0) / np.where(front, z, np.float32(1.0))
     u = intr[0] * (x * iz) + intr[2]
     v = intr[1] * (y * iz) + intr[3]
-    H, W = img.shape
+    H, W = shape
     ok = front & (u >= 0) & (u < np.float32(W - 1)) & (v >= 0) & (v < np.float32(H - 1))
-    u, v = u[ok], v[ok]
+    return ok, u[ok], v[ok], W
+
+
+def sample_points(
+    P: NDArray[np.float32],
+    T: NDArray[np.float32],
+    intr: NDArray[np.float32],
+    img: NDArray[np.float32],
+) -> tuple[NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32], NDArray[np.float32]]:
+    """Which points vote and where: (N,) mask, (n_vote,) u, v (pixels) and image values.
+
+    ``P`` (N, 3) float32 lidar points, ``T`` (3, 4) float32 ``T_cam_lidar`` rows, ``intr``
+    (4,) fx, fy, cx, cy, ``img`` (H, W) float32 — the edge kernel's exact float32
+    arithmetic (the histogram kernel samples in fixed point: :func:`fixed_point_samples`).
+    """
+    ok, u, v, W = _project(P, T, intr, img.shape)
     u0 = u.astype(np.int64)
     v0 = v.astype(np.int64)
     a = u - u0.astype(np.float32)
@@ -62,14 +81,46 @@ def sample_points(
     return ok, u, v, (g0 + b * (g1 - g0)).astype(np.float32)
 
 
-def _clamped(g: NDArray[np.float32], ny: int) -> NDArray[np.float32]:
-    """Samples clamped to [1, the float32 below ny]: floor(g) - 1 is always a bin."""
-    return np.clip(g, np.float32(1.0), np.nextafter(np.float32(ny), np.float32(0.0)))
+def fixed_point_samples(
+    P: NDArray[np.float32],
+    T: NDArray[np.float32],
+    intr: NDArray[np.float32],
+    img: NDArray[np.uint16],
+) -> tuple[NDArray[np.bool_], NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]:
+    """The histogram kernel's sampling: (N,) mask, (n_vote,) u, v and fixed-point samples.
+
+    ``img`` (H, W) uint16 in units of ``2**-k`` grey bin (``quantise_image`` with ``ny``
+    bins, ``k`` = ``image_frac_bits(ny)``); the samples ``g`` are exact integers in units of
+    ``2**-fb`` bin, ``fb = k + 16``, in [0, (ny - 1) 2**fb]: the u-then-v bilinear
+    interpolation with weights rounded to ``2**-8`` pixel, in integers.
+    """
+    ok, u, v, W = _project(P, T, intr, img.shape)
+    # int32 where it fits (pixel values < 2**16, the u-interpolation < 2**24), int64 for
+    # the last step (< 2**32).
+    u0 = np.minimum(u.astype(np.int32), np.int32(W - 2))
+    v0 = np.minimum(v.astype(np.int32), np.int32(img.shape[0] - 2))
+    scale, half = np.float32(1 << WEIGHT_BITS), np.float32(0.5)
+    a = ((u - u0.astype(np.float32)) * scale + half).astype(np.int32)
+    b = ((v - v0.astype(np.float32)) * scale + half).astype(np.int64)
+    flat = img.reshape(-1)
+    q = v0 * np.int32(W) + u0
+    i00, i01 = flat[q].astype(np.int32), flat[q + 1].astype(np.int32)
+    i10, i11 = flat[q + W].astype(np.int32), flat[q + W + 1].astype(np.int32)
+    g0 = (i00 << WEIGHT_BITS) + (i01 - i00) * a
+    g1 = (i10 << WEIGHT_BITS) + (i11 - i10) * a
+    g = (g0.astype(np.int64) << WEIGHT_BITS) + (g1 - g0).astype(np.int64) * b
+    return ok, u, v, np.asarray(g, dtype=np.int64)
 
 
-def nearest_bin(g: NDArray[np.float32], ny: int) -> NDArray[np.int64]:
-    """(n,) nearest grey bin in [0, ny) of samples ``g`` of a bin-units-plus-one image."""
-    return (_clamped(g, ny) + np.float32(0.5)).astype(np.int64) - 1
+def _frac_bits(ny: int) -> int:
+    """Fraction bits of a fixed-point sample (``fixed_point_samples``) at ``ny`` bins."""
+    return int(image_frac_bits(int(ny))) + 2 * WEIGHT_BITS
+
+
+def nearest_bin(g: NDArray[np.int64], ny: int) -> NDArray[np.int64]:
+    """(n,) nearest grey bin in [0, ny) of fixed-point samples ``g`` (halves round up)."""
+    fb = _frac_bits(ny)
+    return (g + (np.int64(1) << (fb - 1))) >> fb
 
 
 def joint_histogram_numpy(
@@ -77,7 +128,7 @@ def joint_histogram_numpy(
     xbin: NDArray[np.uint8],
     T_cam_lidar: NDArray[np.float32],
     intr: NDArray[np.float32],
-    img: NDArray[np.float32],
+    img: NDArray[np.uint16],
     nx: int,
     ny: int,
     soft: bool = True,
@@ -89,22 +140,23 @@ def joint_histogram_numpy(
         xbin: (N,) reflectivity bins in [0, nx).
         T_cam_lidar: (3, 4) float32 rows of the candidate transform.
         intr: (4,) float32 fx, fy, cx, cy.
-        img: (H, W) float32 grey image in bin units plus one, [1, ny].
+        img: (H, W) uint16 fixed-point grey image (``quantise_image`` with ``ny`` bins).
         soft: split each vote linearly between the two grey bins around the sample
-            (1 - f to bin floor(g), f to the next; the top value, clamped to the float32
-            below it, votes into the top bin but for 2**-18 of a vote at 64 bins);
-            otherwise vote into the nearest bin.
+            (1 - f to bin floor(g), f to the next; the top grey value votes wholly into
+            the top bin); otherwise vote into the nearest bin.
     """
-    ok, g = _sample(P, T_cam_lidar, intr, img)
+    ok, _, _, g = fixed_point_samples(P, T_cam_lidar, intr, img)
     row = xbin[ok].astype(np.int64) * ny
     hist: NDArray[np.float64]
     if soft:
-        g = _clamped(g, ny)
-        j = g.astype(np.int64)  # the upper of the two bins (1..ny-1)
-        f = g - j.astype(np.float32)
-        lower = np.bincount(row + j - 1, weights=np.float32(1.0) - f, minlength=nx * ny)
-        hist = np.asarray(lower, dtype=np.float64)
-        hist += np.bincount(row + j, weights=f, minlength=nx * ny)
+        fb = _frac_bits(ny)
+        j = g >> fb  # the lower of the two bins (0..ny-1)
+        f = g & ((np.int64(1) << fb) - 1)  # in units of 2**-fb; 0 in the top bin
+        # Integer weights below 2**53 are exact float64; so are their sums (< MAX_VOTES).
+        low = np.bincount(row + j, weights=((np.int64(1) << fb) - f).astype(np.float64),
+                          minlength=nx * ny)
+        up = np.bincount(row + j + 1, weights=f.astype(np.float64), minlength=nx * ny + 1)
+        hist = np.asarray((low + up[: nx * ny]) * (1.0 / float(1 << fb)), dtype=np.float64)
     else:
         counts = np.bincount(row + nearest_bin(g, ny), minlength=nx * ny)
         hist = counts.astype(np.float64)

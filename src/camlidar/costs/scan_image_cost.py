@@ -7,8 +7,9 @@ return (M,) scores to maximise. For pair k (one frame seen by camera c) the cand
 
 Preparation, done once: points far outside every camera's view at the reference transform
 are dropped (a margin keeps those a rotated candidate may bring in), points become float32
-and reflectivity a uint8 bin, images become float32 in bin units plus one (undistorted
-first when the camera has distortion, so the kernel only needs ``K``).
+and reflectivity a uint8 bin, images become uint16 fixed point in grey-bin units
+(:func:`~camlidar.costs.projection_kernel.quantise_image`; undistorted first when the camera
+has distortion, so the kernel only needs ``K``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -24,9 +26,9 @@ from numpy.typing import NDArray
 from camlidar.costs import projection_kernel as pk
 from camlidar.costs.reference import (
     edge_sums_numpy,
+    fixed_point_samples,
     joint_histogram_numpy,
     nearest_bin,
-    sample_points,
 )
 from camlidar.costs.statistics import (
     STATISTICS,
@@ -53,6 +55,7 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 F32 = NDArray[np.float32]
+_Pixel = TypeVar("_Pixel", np.float32, np.uint16)
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,13 +268,16 @@ def prepare_pairs(
     )
 
 
-def _flat_images(images: list[F32]) -> tuple[F32, NDArray[np.int64], NDArray[np.int64]]:
+def _flat_images(
+    images: list[NDArray[_Pixel]],
+) -> tuple[NDArray[_Pixel], NDArray[np.int64], NDArray[np.int64]]:
+    """One flat buffer of (H, W) images (their dtype kept), offsets and (W, H) per image."""
     offs, wh, acc = [], [], 0
     for g in images:
         offs.append(acc)
         wh.append((g.shape[1], g.shape[0]))
         acc += g.size
-    flat = np.ascontiguousarray(np.concatenate([g.reshape(-1) for g in images]), dtype=np.float32)
+    flat = np.ascontiguousarray(np.concatenate([g.reshape(-1) for g in images]))
     return flat, np.asarray(offs, dtype=np.int64), np.asarray(wh, dtype=np.int64)
 
 
@@ -352,8 +358,8 @@ class HistogramCost:
             this scale (pixels) before the blur; 0 keeps Pandey's plain grey level.
 
     Data that do not depend on the candidate are laid out once here for the kernel: points
-    as float32 x, y, z rows, the reflectivity bin of each point, and the images in grey-bin
-    units plus one (see :mod:`camlidar.costs.projection_kernel`).
+    as float32 x, y, z rows, the reflectivity bin of each point, and the images as uint16
+    fixed point in grey-bin units (see :mod:`camlidar.costs.projection_kernel`).
     """
 
     def __init__(
@@ -409,8 +415,7 @@ class HistogramCost:
                 g = local_contrast(g, contrast_px)
             if blur_px > 0:
                 g = cv2.GaussianBlur(g, (0, 0), blur_px)
-            g = np.asarray(g, dtype=np.float32)
-            imgs.append(np.ascontiguousarray(g * np.float32(bins - 1) + np.float32(1.0)))
+            imgs.append(pk.quantise_image(g, bins))
         self._imgs = imgs
         self._flat, self._off, self._wh = _flat_images(imgs)
         self._bandwidth: tuple[float, float] | None = None
@@ -502,7 +507,7 @@ class HistogramCost:
         for k in range(self.pairs.n_pairs):
             a, b = self._starts[k], self._starts[k + 1]
             H, W = self._imgs[k].shape
-            ok, u, v, g = sample_points(P[a:b], T[k], self.pairs.intr[k], self._imgs[k])
+            ok, u, v, g = fixed_point_samples(P[a:b], T[k], self.pairs.intr[k], self._imgs[k])
             xs.append(self._xbin[a:b][ok].astype(np.int64))
             ys.append(nearest_bin(g, self.bins))
             cw = int(W // block_px) + 1

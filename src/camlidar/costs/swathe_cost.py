@@ -14,9 +14,9 @@ This module is a thin adapter around the kernels of the scan–image cost
 (:mod:`camlidar.costs.projection_kernel`): a compiled loop re-registers the swathe for the
 candidate into float32 x, y, z rows (:func:`swathe_points_f32`, the same float64 arithmetic
 as :meth:`SwatheGeometry.points`), :func:`~camlidar.costs.projection_kernel.scan_histogram_kernel`
-projects, samples and votes (one call per image, exact packed votes, images in grey-bin
-units plus one), and :func:`~camlidar.costs.projection_kernel.statistic_kernel` smooths each
-image's histogram with its own fixed bandwidth and scores it — the definitions of
+projects, samples and votes (one call per image, exact packed votes, images uint16 fixed
+point in grey-bin units), and :func:`~camlidar.costs.projection_kernel.statistic_kernel`
+smooths each image's histogram with its own fixed bandwidth and scores it — the definitions of
 :mod:`camlidar.costs.statistics`, to rounding. :class:`SwatheCostData` is plain arrays so
 that it pickles to process pools and Dask workers.
 """
@@ -72,8 +72,9 @@ class SwatheCostData:
         xbin: (N,) uint8 intensity bin of each beam.
         T_cam_base: (4, 4) the camera's known mounting.
         intr: (1, 4) float32 fx, fy, cx, cy.
-        images: flat float32 grey images in grey-bin units plus one (values in [1, bins],
-            the layout of :func:`~camlidar.costs.projection_kernel.scan_histogram_kernel`),
+        images: flat uint16 fixed-point grey images
+            (:func:`~camlidar.costs.projection_kernel.quantise_image` with ``bins``, the
+            layout of :func:`~camlidar.costs.projection_kernel.scan_histogram_kernel`),
             ``img_off`` (n_images,) offsets into it, ``img_wh`` (1, 2) width and height.
         bandwidth: (n_images, 2) KDE bandwidth (bins) per image, fixed at the reference extrinsic
             so every candidate is smoothed alike and the cost is deterministic.
@@ -91,7 +92,7 @@ class SwatheCostData:
     xbin: NDArray[np.uint8]
     T_cam_base: F64
     intr: F32
-    images: F32
+    images: NDArray[np.uint16]
     img_off: NDArray[np.int64]
     img_wh: NDArray[np.int64]
     bandwidth: F64
@@ -385,8 +386,7 @@ def build_swathe_cost(
     for g in greys:
         if blur_px > 0:
             g = cv2.GaussianBlur(g, (0, 0), float(blur_px))
-        imgs.append(np.ascontiguousarray(g * np.float32(bins - 1) + np.float32(1.0),
-                                         dtype=np.float32).reshape(-1))
+        imgs.append(pk.quantise_image(g, bins).reshape(-1))
     off = np.concatenate([[0], np.cumsum([g.size for g in imgs[:-1]])]).astype(np.int64)
     data = SwatheCostData(
         camera=cam.frame,
