@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from camlidar.data.sensors import PointCloud
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
@@ -216,3 +217,74 @@ def test_fisheye_render_depth_matches_plane() -> None:
     seen = np.isfinite(depth)
     assert seen.mean() > 0.9
     np.testing.assert_allclose(depth[seen], 3.0, atol=1e-9)
+
+
+def _beam_index(cloud: PointCloud, n_azimuth: int, n_rings: int, stamp: float) -> np.ndarray:
+    """Index into ``SpinningLidarModel.beam_grid()`` of each point (10 Hz sweep)."""
+    assert cloud.time is not None and cloud.ring is not None
+    az = np.rint((cloud.time - stamp) / 0.1 * n_azimuth).astype(np.int64)
+    return np.asarray(az * n_rings + cloud.ring)
+
+
+def test_spinning_lidar_scene_is_the_drive_of_simulate_without_its_noise() -> None:
+    from camlidar.sim.noise import quantize_uint8
+    from camlidar.sim.spinning_lidar import simulate_spinning_lidar, spinning_lidar_scene
+
+    kw = {"scene": "street", "n_scans": 2, "width": 160, "height": 48}
+    ds = simulate_spinning_lidar(5, **kw)  # type: ignore[arg-type]
+    sc = spinning_lidar_scene(5, **kw)  # type: ignore[arg-type]
+    assert np.array_equal(sc.T_cam0_lidar, ds.truth.primary.T)
+    quiet = simulate_spinning_lidar(5, reflectivity_noise=0.0, image_noise=0.0, **kw)  # type: ignore[arg-type]
+    sc0 = spinning_lidar_scene(5, reflectivity_noise=0.0, image_noise=0.0, **kw)  # type: ignore[arg-type]
+    model = sc.rig.model
+    for k in range(2):
+        # Noise-free shading: exactly render's image; with noise, the same stops and lights
+        # (the scene's stream mirrors simulate's draws), so only pixel noise (0.01) differs.
+        assert np.array_equal(quiet.observations.frames[k].images[0].pixels,
+                              quantize_uint8(sc0.intensity[k][0]))
+        diff = ds.observations.frames[k].images[0].pixels / 255.0 - sc.intensity[k][0]
+        assert 0.008 < diff.std() < 0.012
+        cloud = ds.observations.frames[k].cloud
+        beam = _beam_index(cloud, model.n_azimuth, model.n_rings, 0.1 * k)
+        assert set(beam.tolist()) <= set(sc.beams[k].tolist())
+        assert len(beam) > 0.99 * len(sc.beams[k])
+        pos = np.searchsorted(sc.beams[k], beam)
+        dr = np.linalg.norm(cloud.xyz, axis=1) - sc.ranges[k][pos]
+        assert abs(dr.mean()) < 0.001 and 0.019 < dr.std() < 0.021  # hdl64e: 2 cm
+        q = quiet.observations.frames[k].cloud
+        np.testing.assert_array_equal(
+            q.intensity, np.clip(sc0.reflectivity[k], 0, 1)[
+                np.searchsorted(sc0.beams[k], _beam_index(q, model.n_azimuth, model.n_rings,
+                                                          0.1 * k))])
+
+
+def test_draw_spinning_lidar_redraws_only_the_noise() -> None:
+    from camlidar.sim.spinning_lidar import draw_spinning_lidar, spinning_lidar_scene
+
+    sc = spinning_lidar_scene(6, scene="street", n_scans=3, width=160, height=48)
+    a = draw_spinning_lidar(sc, 1)
+    b = draw_spinning_lidar(sc, 1)
+    c = draw_spinning_lidar(sc, 2, frames=[2, 0])
+    fa, fb = a.observations.frames[0], b.observations.frames[0]
+    assert np.array_equal(fa.cloud.xyz, fb.cloud.xyz)  # same seed, same bits
+    assert np.array_equal(fa.images[0].pixels, fb.images[0].pixels)
+    assert np.array_equal(a.truth.primary.T, c.truth.primary.T)
+    assert [f.label for f in c.observations.frames] == ["0002", "0000"]
+    assert c.observations.frames[0].cloud.stamp == pytest.approx(0.2)
+    model = sc.rig.model
+    f2 = c.observations.frames[1]
+    beam = _beam_index(f2.cloud, model.n_azimuth, model.n_rings, 0.0)
+    pos = np.searchsorted(sc.beams[0], beam)
+    dr = np.linalg.norm(f2.cloud.xyz, axis=1) - sc.ranges[0][pos]
+    assert 0.019 < dr.std() < 0.021
+    dref = f2.cloud.intensity - np.clip(sc.reflectivity[0][pos], 0, 1)
+    assert 0.025 < dref.std() < 0.031  # 0.03, a little less where clipped
+    dimg = f2.images[0].pixels / 255.0 - sc.intensity[0][0]
+    assert 0.008 < dimg.std() < 0.012
+    assert not np.array_equal(f2.images[0].pixels, fa.images[0].pixels)
+    d_nom = se3.se3_log(c.observations.nominal @ se3.inverse(c.truth.primary.T))
+    assert np.linalg.norm(d_nom[:3]) == pytest.approx(0.05)
+    assert np.degrees(np.linalg.norm(d_nom[3:])) == pytest.approx(2.0)
+    assert not np.array_equal(a.observations.nominal, c.observations.nominal)
+    with pytest.raises(InputFormatError):
+        draw_spinning_lidar(sc, 0, frames=[3])

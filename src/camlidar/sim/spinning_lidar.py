@@ -8,10 +8,17 @@ camera 1 (if any) ``baseline`` metres to the right of camera 0. The true extrins
 small seeded rotation so it is not axis-aligned; the data's *nominal* extrinsic (the start of
 a calibration without ``--init``) is the truth perturbed by ``init_error_cm`` /
 ``init_error_deg`` in random directions.
+
+Monte-Carlo studies that need many noise draws of one drive use
+:func:`spinning_lidar_scene` (ray cast once: the street, the stops and the truth of
+``simulate_spinning_lidar(seed)``) and :func:`draw_spinning_lidar` (the sensor noise, the
+nominal's perturbation and optionally a subset of the stops, drawn afresh from a seed).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,17 +27,29 @@ from numpy.typing import NDArray
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
+from camlidar.data.sensors import Image, PointCloud
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
-from camlidar.sim.camera_sim import render
+from camlidar.sim.camera_sim import pixel_rays, render
 from camlidar.sim.lidar_sim import SpinningLidarModel
+from camlidar.sim.noise import add_pixel_noise, quantize_uint8
+from camlidar.sim.raycast import raycast
 from camlidar.sim.registry import Option, Scenario, SimulatedDataset, register_scenario
-from camlidar.sim.scene import room_scene, street_scene
+from camlidar.sim.scene import Scene, room_scene, street_scene
 
-__all__ = ["simulate_spinning_lidar"]
+__all__ = [
+    "SpinningLidarScene",
+    "draw_spinning_lidar",
+    "kitti_mount",
+    "simulate_spinning_lidar",
+    "spinning_lidar_scene",
+]
 
 F64 = NDArray[np.float64]
+
+# Share of a surface's shade that does not depend on the light direction.
+_AMBIENT = 0.6
 
 # Camera optical axes in the lidar frame: z_cam = x_lidar, x_cam = -y_lidar, y_cam = -z_lidar.
 _R_LIDAR_CAM = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
@@ -39,6 +58,119 @@ _R_LIDAR_CAM = np.column_stack([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0
 def _random_direction(rng: np.random.Generator) -> F64:
     v = rng.normal(size=3)
     return np.asarray(v / np.linalg.norm(v))
+
+
+def kitti_mount(rng: np.random.Generator) -> F64:
+    """True ``T_lidar_cam0`` (4, 4): the KITTI-like mount plus a small seeded rotation (~1 deg).
+
+    Draws three normals from ``rng``; the scenarios that share this car rig call it first.
+    """
+    T_lidar_cam0 = se3.make_transform(_R_LIDAR_CAM, [0.27, 0.0, -0.08])
+    return np.asarray(T_lidar_cam0 @ se3.se3_exp(np.r_[0, 0, 0, rng.normal(0, 0.015, 3)]))
+
+
+@dataclass(frozen=True)
+class _Rig:
+    """The sensors, the true mount and the world of one simulated drive."""
+
+    model: SpinningLidarModel
+    cams: list[PinholeCamera]
+    T_lidar_cam0: F64
+    T_cam0_lidar: F64
+    T_cam_rig: list[F64]
+    world: Scene
+    z_lidar: float
+
+
+def _check_options(scene: str, lidar: str, n_scans: int, cameras: int) -> None:
+    if scene not in ("street", "garage"):
+        raise InputFormatError(f"scene: 'street' or 'garage', got {scene!r}")
+    if lidar not in ("hdl64e", "vlp16"):
+        raise InputFormatError(f"lidar: 'hdl64e' or 'vlp16', got {lidar!r}")
+    if not 1 <= n_scans <= 200:
+        raise InputFormatError(f"n_scans: expected 1..200, got {n_scans}")
+    if cameras not in (1, 2):
+        raise InputFormatError(f"cameras: 1 or 2, got {cameras}")
+
+
+def _rig(
+    rng: np.random.Generator, scene: str, n_scans: int, cameras: int, lidar: str, width: int,
+    height: int, hfov_deg: float, baseline: float, reflectivity_noise: float, response: str,
+) -> _Rig:
+    model_kw: dict[str, Any] = {
+        "reflectivity_sigma": float(reflectivity_noise),
+        "reflectivity_response": response,
+    }
+    model = (
+        SpinningLidarModel.hdl64e(**model_kw)
+        if lidar == "hdl64e"
+        else SpinningLidarModel.vlp16(**model_kw)
+    )
+    cams = [
+        PinholeCamera.from_fov(width, height, hfov_deg, frame=f"cam{i}") for i in range(cameras)
+    ]
+    T_lidar_cam0 = kitti_mount(rng)
+    T_cam0_lidar = se3.inverse(T_lidar_cam0)
+    T_cam_rig = [np.eye(4)]
+    if cameras == 2:
+        T_cam1_cam0 = np.eye(4)
+        T_cam1_cam0[0, 3] = -baseline  # camera 1 sits +baseline along cam0's x (right)
+        T_cam_rig.append(T_cam1_cam0)
+    if scene == "street":
+        world = street_scene(rng, length=max(30.0, 4.0 * n_scans + 20.0))
+        z_lidar = 1.73
+    else:
+        world = room_scene(rng, size=(24.0, 10.0, 3.2), n_boxes=14, checker_posters=0)
+        z_lidar = 1.4
+    return _Rig(model, cams, T_lidar_cam0, T_cam0_lidar, T_cam_rig, world, z_lidar)
+
+
+def _stop_pose(rng: np.random.Generator, scene: str, k: int, n_scans: int, z_lidar: float) -> F64:
+    """T_world_lidar (4, 4) of stop ``k``."""
+    if scene == "street":
+        x = 5.0 + 4.0 * k + float(rng.uniform(-0.5, 0.5))
+        y = float(rng.uniform(-1.5, 1.5))
+        x_max = 4.0 * n_scans + 20.0
+        yaw = float(rng.normal(0.0, 0.15))
+        x = min(x, x_max)
+    else:
+        x = float(rng.uniform(-8.0, 8.0))
+        y = float(rng.uniform(-2.5, 2.5))
+        yaw = float(rng.uniform(-np.pi, np.pi))
+    return se3.transform_from_xyz_rpy([x, y, z_lidar, 0.0, 0.0, yaw])
+
+
+def _nominal(rng: np.random.Generator, T_cam0_lidar: F64, init_error_cm: float,
+             init_error_deg: float) -> F64:
+    xi = np.r_[
+        _random_direction(rng) * init_error_cm / 100.0,
+        _random_direction(rng) * np.radians(init_error_deg),
+    ]
+    return se3.se3_exp(xi) @ T_cam0_lidar
+
+
+def _dataset(
+    rig: _Rig, frames: list[ScanImageFrame], nominal: F64, meta: dict[str, Any]
+) -> SimulatedDataset:
+    cams, T_cam_rig = rig.cams, rig.T_cam_rig
+    obs = ScanImageObservations(
+        tuple(cams),
+        tuple(T_cam_rig),
+        tuple(frames),
+        rig.model.frame,
+        nominal,
+        "simulated nominal (truth perturbed)",
+    )
+    truth = CalibrationResult(
+        "truth",
+        tuple(
+            Extrinsic(T_cam_rig[c] @ rig.T_cam0_lidar, cams[c].frame, rig.model.frame)
+            for c in range(len(cams))
+        ),
+        {},
+        {},
+    )
+    return SimulatedDataset("scan-image", obs, truth, meta)
 
 
 def simulate_spinning_lidar(
@@ -59,95 +191,32 @@ def simulate_spinning_lidar(
     supersample: int = 2,
 ) -> SimulatedDataset:
     """Simulate ``n_scans`` scan–image pairs; see the module docstring."""
-    if scene not in ("street", "garage"):
-        raise InputFormatError(f"scene: 'street' or 'garage', got {scene!r}")
-    if lidar not in ("hdl64e", "vlp16"):
-        raise InputFormatError(f"lidar: 'hdl64e' or 'vlp16', got {lidar!r}")
-    if not 1 <= n_scans <= 200:
-        raise InputFormatError(f"n_scans: expected 1..200, got {n_scans}")
-    if cameras not in (1, 2):
-        raise InputFormatError(f"cameras: 1 or 2, got {cameras}")
+    _check_options(scene, lidar, n_scans, cameras)
     rng = np.random.default_rng(seed)
-    model_kw: dict[str, Any] = {
-        "reflectivity_sigma": float(reflectivity_noise),
-        "reflectivity_response": response,
-    }
-    model = (
-        SpinningLidarModel.hdl64e(**model_kw)
-        if lidar == "hdl64e"
-        else SpinningLidarModel.vlp16(**model_kw)
-    )
-    cams = [
-        PinholeCamera.from_fov(width, height, hfov_deg, frame=f"cam{i}") for i in range(cameras)
-    ]
-    # Truth: KITTI-like mount plus a small seeded rotation (~1 deg).
-    T_lidar_cam0 = se3.make_transform(_R_LIDAR_CAM, [0.27, 0.0, -0.08])
-    T_lidar_cam0 = T_lidar_cam0 @ se3.se3_exp(np.r_[0, 0, 0, rng.normal(0, 0.015, 3)])
-    T_cam0_lidar = se3.inverse(T_lidar_cam0)
-    T_cam_rig = [np.eye(4)]
-    if cameras == 2:
-        T_cam1_cam0 = np.eye(4)
-        T_cam1_cam0[0, 3] = -baseline  # camera 1 sits +baseline along cam0's x (right)
-        T_cam_rig.append(T_cam1_cam0)
-    if scene == "street":
-        world = street_scene(rng, length=max(30.0, 4.0 * n_scans + 20.0))
-        z_lidar = 1.73
-    else:
-        world = room_scene(rng, size=(24.0, 10.0, 3.2), n_boxes=14, checker_posters=0)
-        z_lidar = 1.4
+    rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
+               reflectivity_noise, response)
     frames = []
     for k in range(n_scans):
-        if scene == "street":
-            x = 5.0 + 4.0 * k + float(rng.uniform(-0.5, 0.5))
-            y = float(rng.uniform(-1.5, 1.5))
-            x_max = 4.0 * n_scans + 20.0
-            yaw = float(rng.normal(0.0, 0.15))
-            x = min(x, x_max)
-        else:
-            x = float(rng.uniform(-8.0, 8.0))
-            y = float(rng.uniform(-2.5, 2.5))
-            yaw = float(rng.uniform(-np.pi, np.pi))
-        T_world_lidar = se3.transform_from_xyz_rpy([x, y, z_lidar, 0.0, 0.0, yaw])
-        cloud = model.scan(world, T_world_lidar, rng, stamp=0.1 * k)
+        T_world_lidar = _stop_pose(rng, scene, k, n_scans, rig.z_lidar)
+        cloud = rig.model.scan(rig.world, T_world_lidar, rng, stamp=0.1 * k)
         light = np.r_[rng.normal(0, 0.5, 2), 1.0]
         images = []
-        for c, cam in enumerate(cams):
-            T_world_cam = T_world_lidar @ T_lidar_cam0 @ se3.inverse(T_cam_rig[c])
+        for c, cam in enumerate(rig.cams):
+            T_world_cam = T_world_lidar @ rig.T_lidar_cam0 @ se3.inverse(rig.T_cam_rig[c])
             img, _ = render(
-                world,
+                rig.world,
                 cam,
                 T_world_cam,
                 noise_sigma=float(image_noise),
                 rng=rng,
                 supersample=int(supersample),
                 light_dir_world=light,
-                ambient=0.6,
+                ambient=_AMBIENT,
                 stamp=0.1 * k,
             )
             images.append(img)
         frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}"))
-    xi = np.r_[
-        _random_direction(rng) * init_error_cm / 100.0,
-        _random_direction(rng) * np.radians(init_error_deg),
-    ]
-    nominal = se3.se3_exp(xi) @ T_cam0_lidar
-    obs = ScanImageObservations(
-        tuple(cams),
-        tuple(T_cam_rig),
-        tuple(frames),
-        model.frame,
-        nominal,
-        "simulated nominal (truth perturbed)",
-    )
-    truth = CalibrationResult(
-        "truth",
-        tuple(
-            Extrinsic(T_cam_rig[c] @ T_cam0_lidar, cams[c].frame, model.frame)
-            for c in range(cameras)
-        ),
-        {},
-        {},
-    )
+    nominal = _nominal(rng, rig.T_cam0_lidar, init_error_cm, init_error_deg)
     meta = {
         "scenario": "spinning-lidar",
         "seed": int(seed),
@@ -156,7 +225,182 @@ def simulate_spinning_lidar(
         "cameras": int(cameras),
         "lidar": lidar,
     }
-    return SimulatedDataset("scan-image", obs, truth, meta)
+    return _dataset(rig, frames, nominal, meta)
+
+
+@dataclass(frozen=True, eq=False)
+class SpinningLidarScene:
+    """The noise-free, ray-cast part of one simulated drive, for many noise draws.
+
+    Built by :func:`spinning_lidar_scene`; :func:`draw_spinning_lidar` adds the sensor noise.
+    Per stop ``k`` (lists of length ``n_scans``):
+
+    Attributes:
+        rig: the lidar model, cameras, true mount (``T_lidar_cam0``) and world.
+        beams: (M_k,) indices into ``rig.model.beam_grid()`` of the beams that hit a surface
+            within the lidar's maximum range.
+        ranges: (M_k,) true range of those beams, metres.
+        reflectivity: (M_k,) physical reflectivity ``albedo * cos(incidence)`` in [0, 1].
+        intensity: per camera, (H, W) float64 grey level in [0, 1] before pixel noise and
+            quantisation (``render``'s shading, supersampled).
+        reflectivity_noise, image_noise, init_error_cm, init_error_deg: the defaults of a draw.
+        meta: scenario options (as ``simulate_spinning_lidar`` writes them).
+    """
+
+    rig: _Rig
+    beams: list[NDArray[np.int64]]
+    ranges: list[F64]
+    reflectivity: list[F64]
+    intensity: list[list[F64]]
+    reflectivity_noise: float
+    image_noise: float
+    init_error_cm: float
+    init_error_deg: float
+    meta: dict[str, Any]
+
+    @property
+    def n_scans(self) -> int:
+        """Number of stops."""
+        return len(self.beams)
+
+    @property
+    def T_cam0_lidar(self) -> F64:
+        """(4, 4) true extrinsic of camera 0."""
+        return self.rig.T_cam0_lidar
+
+
+def _shaded_intensity(world: Scene, cam: PinholeCamera, T_world_cam: F64, light: F64,
+                      supersample: int) -> F64:
+    """(H, W) noise-free grey level in [0, 1]: ``render``'s shading before noise (gain 1,
+    offset 0, background 0.5), ``supersample`` x ``supersample`` samples averaged."""
+    rays = pixel_rays(cam, supersample)
+    h, w = rays.shape[:2]
+    d_world = se3.transform_points(
+        se3.make_transform(T_world_cam[:3, :3], np.zeros(3)), rays.reshape(-1, 3)
+    )
+    hits = raycast(world, T_world_cam[:3, 3], d_world)
+    l_w = light / np.linalg.norm(light)
+    n = hits.normal
+    cos = n[:, 0] * l_w[0] + n[:, 1] * l_w[1] + n[:, 2] * l_w[2]
+    shade = _AMBIENT + (1.0 - _AMBIENT) * np.maximum(cos, 0.0)
+    with np.errstate(invalid="ignore"):
+        value = np.clip(hits.albedo * shade, 0.0, 1.0)
+    value = np.where(hits.hit, value, 0.5)
+    return np.asarray(value.reshape(h, w, -1).mean(axis=2))
+
+
+def spinning_lidar_scene(
+    seed: int,
+    scene: str = "street",
+    n_scans: int = 10,
+    cameras: int = 1,
+    lidar: str = "hdl64e",
+    width: int = 621,
+    height: int = 188,
+    hfov_deg: float = 81.0,
+    baseline: float = 0.54,
+    reflectivity_noise: float = 0.03,
+    image_noise: float = 0.01,
+    response: str = "linear",
+    init_error_cm: float = 5.0,
+    init_error_deg: float = 2.0,
+    supersample: int = 2,
+) -> SpinningLidarScene:
+    """Ray-cast the drive of ``simulate_spinning_lidar(seed, ...)`` once, without noise.
+
+    Same arguments and the same random stream: the world, the stops, the lights and the
+    truth are those of ``simulate_spinning_lidar`` with these arguments (its noise draws are
+    made and discarded so that later draws of the stream stay the same). The noise and the
+    nominal then come from :func:`draw_spinning_lidar`.
+    """
+    _check_options(scene, lidar, n_scans, cameras)
+    rng = np.random.default_rng(seed)
+    rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
+               reflectivity_noise, response)
+    model = rig.model
+    d_l, _, _ = model.beam_grid()
+    beams, ranges, refls, intensity = [], [], [], []
+    for k in range(n_scans):
+        T_world_lidar = _stop_pose(rng, scene, k, n_scans, rig.z_lidar)
+        d_world = se3.transform_points(
+            se3.make_transform(T_world_lidar[:3, :3], np.zeros(3)), d_l
+        )
+        hits = raycast(rig.world, T_world_lidar[:3, 3], d_world, max_range=model.max_range)
+        # model.scan's draws: range noise on every beam, reflectivity noise on every beam.
+        if model.range_sigma > 0:
+            rng.normal(0.0, model.range_sigma, size=d_l.shape[0])
+        if model.reflectivity_sigma > 0:
+            rng.normal(0.0, model.reflectivity_sigma, size=d_l.shape[0])
+        idx = np.flatnonzero(hits.hit)
+        beams.append(idx.astype(np.int64))
+        ranges.append(hits.range[idx].copy())
+        refls.append(hits.albedo[idx] * np.abs(hits.cos_incidence(d_world)[idx]))
+        light = np.r_[rng.normal(0, 0.5, 2), 1.0]
+        per_cam = []
+        for c, cam in enumerate(rig.cams):
+            T_world_cam = T_world_lidar @ rig.T_lidar_cam0 @ se3.inverse(rig.T_cam_rig[c])
+            per_cam.append(_shaded_intensity(rig.world, cam, T_world_cam, light,
+                                             int(supersample)))
+            if image_noise > 0:  # render's pixel-noise draw
+                rng.normal(0.0, float(image_noise), size=(cam.height, cam.width))
+        intensity.append(per_cam)
+    meta = {
+        "scenario": "spinning-lidar",
+        "seed": int(seed),
+        "scene": scene,
+        "n_scans": int(n_scans),
+        "cameras": int(cameras),
+        "lidar": lidar,
+    }
+    return SpinningLidarScene(rig, beams, ranges, refls, intensity, float(reflectivity_noise),
+                              float(image_noise), float(init_error_cm), float(init_error_deg),
+                              meta)
+
+
+def draw_spinning_lidar(
+    scene: SpinningLidarScene, seed: int, frames: Sequence[int] | None = None
+) -> SimulatedDataset:
+    """One noise draw of a ray-cast drive: the same sensor model as ``simulate_spinning_lidar``.
+
+    From ``numpy.random.default_rng(seed)``: Gaussian range noise along each beam (the lidar
+    model's ``range_sigma``; returns then outside [min_range, max_range] are dropped),
+    reflectivity noise (after the response, clipped to [0, 1]), pixel noise (clipped, then
+    rounded to uint8) and the nominal's perturbation (``init_error_cm`` / ``init_error_deg``
+    in random directions). ``frames`` picks stops (indices into the scene's, in the given
+    order; all by default); each keeps its own stamp ``0.1 * k`` and name.
+    """
+    idx = list(range(scene.n_scans)) if frames is None else [int(k) for k in frames]
+    if not idx or any(not 0 <= k < scene.n_scans for k in idx):
+        raise InputFormatError(
+            f"frames: expected indices in 0..{scene.n_scans - 1}, got {list(frames or [])}"
+        )
+    rng = np.random.default_rng(seed)
+    rig, model = scene.rig, scene.rig.model
+    d_l, ring, az = model.beam_grid()
+    out = []
+    for k in idx:
+        b = scene.beams[k]
+        r = scene.ranges[k]
+        if model.range_sigma > 0:
+            r = r + rng.normal(0.0, model.range_sigma, size=r.shape)
+        inten = model.response(scene.reflectivity[k])
+        if scene.reflectivity_noise > 0:
+            inten = inten + rng.normal(0.0, scene.reflectivity_noise, size=inten.shape)
+        inten = np.clip(inten, 0.0, 1.0)
+        ok = (r >= model.min_range) & (r <= model.max_range)
+        bk = b[ok]
+        times = 0.1 * k + model.revolution_s * az[bk] / model.n_azimuth
+        cloud = PointCloud(d_l[bk] * r[ok, None], inten[ok], ring[bk], times, 0.1 * k,
+                           model.frame)
+        images = tuple(
+            Image(quantize_uint8(add_pixel_noise(img, scene.image_noise, rng)),
+                  stamp=0.1 * k, frame=cam.frame)
+            for img, cam in zip(scene.intensity[k], rig.cams, strict=True)
+        )
+        out.append(ScanImageFrame(cloud, images, f"{k:04d}"))
+    nominal = _nominal(rng, rig.T_cam0_lidar, scene.init_error_cm, scene.init_error_deg)
+    meta = {**scene.meta, "n_scans": len(idx), "noise_seed": int(seed), "stops": idx}
+    return _dataset(rig, out, nominal, meta)
 
 
 register_scenario(
