@@ -47,7 +47,7 @@ DATASET_SCHEMA = 1
 # Modules that register formats; importing them is deferred until a dataset is read or written.
 FORMAT_MODULES: tuple[str, ...] = (
     "motion_lrf_dataset", "pushbroom_dataset", "scan_image_dataset", "kitti",
-    "lrf_target_dataset", "tapas", "lcct", "rosbag_dataset",
+    "lrf_target_dataset", "tapas", "lcct", "rosbag_dataset", "board_scan_dataset",
 )
 # ForeignFormat.kind for a layout that holds several kinds (a ROS bag): the caller names the
 # kind to build in options["kind"].

@@ -9,7 +9,9 @@ board. With ``n_cam = R n_lidar`` and ``d_cam = d_lidar + n_cam . t`` for every 
 rotation comes from aligning the normals (Kabsch) and the translation from a linear least
 squares over the offsets; then all board points are refined together by minimising their
 distances to the camera's planes (Levenberg–Marquardt). Covariance: Gauss–Newton
-``s^2 (J^T J)^-1`` of that refinement, left perturbation in the camera frame.
+``s^2 (J^T J)^-1`` of that refinement plus the camera planes' error, which all points of a
+view share (from 9 views on a per-view cluster sandwich, below that a pooled plane-error
+model), left perturbation in the camera frame.
 """
 
 from __future__ import annotations
@@ -33,6 +35,11 @@ __all__ = ["board_plane_camera", "board_plane_lidar", "calibrate_checkerboard_3d
 
 F64 = NDArray[np.float64]
 
+# A view whose PnP leaves a corner farther than this from its detection is dropped.
+_MAX_REPROJECTION_PX = 2.0
+# Fewest views for the per-view cluster covariance (below it, a pooled plane-error model).
+_MIN_VIEWS_CLUSTER_COV = 9
+
 DEFAULTS: dict[str, Any] = {
     "ransac_threshold_m": 0.015,
     "ransac_iterations": 400,
@@ -49,11 +56,26 @@ def board_plane_camera(obs: BoardScanObservations, k: int) -> tuple[F64, float] 
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH + cv2.CALIB_CB_NORMALIZE_IMAGE
     ok, corners = cv2.findChessboardCorners(grey, (b.cols, b.rows), flags)
     if not ok:
-        return None
+        # Squares of less than ~10 px (a board a few metres from a car's camera) often defeat
+        # the detector's quad search; on a 2x enlarged copy it finds them. Pixel centres sit at
+        # integers, so u = (u2 + 0.5) / 2 - 0.5 maps the copy's corners back.
+        big = cv2.resize(grey, None, fx=2.0, fy=2.0, interpolation=cv2.INTER_LINEAR)
+        ok, corners = cv2.findChessboardCorners(big, (b.cols, b.rows), flags)
+        if not ok:
+            return None
+        corners = ((corners + 0.5) / 2.0 - 0.5).astype(np.float32)
+    # The refinement window must stay inside the corner's own four squares, or it pulls the
+    # corner towards its neighbours: half-size <= 0.4 x the smallest corner spacing.
+    grid = corners.reshape(b.rows, b.cols, 2)
+    spacing = min(
+        float(np.linalg.norm(np.diff(grid, axis=0), axis=2).min()),
+        float(np.linalg.norm(np.diff(grid, axis=1), axis=2).min()),
+    )
+    win = int(np.clip(0.4 * spacing, 2, 5))
     corners = cv2.cornerSubPix(
         grey,
         corners,
-        (5, 5),
+        (win, win),
         (-1, -1),
         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-3),
     )
@@ -63,10 +85,21 @@ def board_plane_camera(obs: BoardScanObservations, k: int) -> tuple[F64, float] 
     ok, rvec, tvec = cv2.solvePnP(obj, corners, np.asarray(cam.K), np.asarray(cam.dist))
     if not ok:
         return None
+    # The detector now and then reports success with one corner on a neighbour's square (seen
+    # on the board-3d simulator: 7 px off, the PnP plane 59 deg wrong); a good detection
+    # reprojects within a few tenths of a pixel (0.3 px on the CMU sample).
+    uv, _ = cv2.projectPoints(obj, rvec, tvec, np.asarray(cam.K), np.asarray(cam.dist))
+    if float(np.abs(uv.reshape(-1, 2) - corners.reshape(-1, 2)).max()) > _MAX_REPROJECTION_PX:
+        return None
     R = se3.matrix_from_rotvec(rvec.reshape(3))
     n = R[:, 2]
     d = float(n @ tvec.reshape(3))
     return (n, d) if d > 0 else (-n, -d)
+
+
+def _plane_distance(P: F64, n: F64, d: float) -> F64:
+    """(N,) signed distances of points P (N, 3) to the plane n . x = d."""
+    return np.asarray(P[:, 0] * n[0] + P[:, 1] * n[1] + P[:, 2] * n[2] - d)
 
 
 def board_plane_lidar(
@@ -83,16 +116,19 @@ def board_plane_lidar(
     good = norm > 1e-9
     n = n[good] / norm[good, None]
     d = np.sum(n * a[good], axis=1)
-    counts = (np.abs(sub @ n.T - d[None]) < threshold).sum(axis=0)
+    # Written out per coordinate: numpy's threaded BLAS makes these skinny products tens of
+    # times slower than plain element-wise arithmetic.
+    dist = sub[:, 0:1] * n[:, 0] + sub[:, 1:2] * n[:, 1] + sub[:, 2:3] * n[:, 2] - d
+    counts = (np.abs(dist) < threshold).sum(axis=0)
     best = int(np.argmax(counts))
-    nb, db = n[best], d[best]
+    nb, db = n[best], float(d[best])
     for _ in range(3):  # least-squares refits on the inliers
-        inl = np.abs(P @ nb - db) < threshold
-        Q = P[inl]
-        c0 = Q.mean(axis=0)
-        nb = np.linalg.svd(Q - c0, full_matrices=False)[2][2]
-        db = float(nb @ c0)
-    inl = np.abs(P @ nb - db) < threshold
+        inl = np.abs(_plane_distance(P, nb, db)) < threshold
+        X = P[inl] - P[inl].mean(axis=0)
+        # normal: the scatter's eigenvector of least eigenvalue (= the SVD's last one)
+        nb = np.linalg.eigh(np.einsum("ni,nj->ij", X, X))[1][:, 0]
+        db = float(nb @ P[inl].mean(axis=0))
+    inl = np.abs(_plane_distance(P, nb, db)) < threshold
     return (nb, db, inl) if db > 0 else (-nb, -db, inl)
 
 
@@ -110,16 +146,21 @@ def calibrate_checkerboard_3d(
     cands: list[list[tuple[F64, float, NDArray[np.bool_]]]] = []
     for v in obs.views:
         P = v.cloud.xyz
-        left = np.ones(P.shape[0], dtype=bool)
+        free = np.ones(P.shape[0], dtype=bool)  # not an inlier of a plane found before
+        search = free.copy()  # and outside a wider band around those planes
         found = []
         for _ in range(3):
-            if left.sum() < 50:
+            if search.sum() < 50:
                 break
-            n_l, d_l, inl_sub = board_plane_lidar(P[left], thr, iters, rng)
-            inl = np.zeros_like(left)
-            inl[np.flatnonzero(left)[inl_sub]] = True
+            n_l, d_l, _ = board_plane_lidar(P[search], thr, iters, rng)
+            dist = np.abs(_plane_distance(P, n_l, d_l))
+            inl = free & (dist < thr)
             found.append((n_l, d_l, inl))
-            left &= ~inl
+            free &= ~inl
+            # The next search skips a band of 3x the threshold: with range noise near the
+            # threshold (a Velodyne's 2 cm against 1.5 cm) the points just outside it would
+            # otherwise form a parallel slab that RANSAC returns as the next "plane".
+            search &= dist >= 3.0 * thr
         cands.append(found)
 
     def recurs(n: F64, d: float) -> bool:
@@ -175,9 +216,54 @@ def calibrate_checkerboard_3d(
     s2 = float(r @ r) / dof
     J = sol.jac
     try:
-        cov = s2 * np.linalg.inv(J.T @ J)
+        H_inv = np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
         raise DegenerateConfigurationError("board planes do not constrain all 6 axes") from None
+    cov = s2 * H_inv
+    # All points of a view share that view's camera plane, whose error (corner detection, PnP)
+    # is far larger than the laser's once averaged over hundreds of points: the points are not
+    # independent, and s^2 (J^T J)^-1 would be too small by an order of magnitude (seen on the
+    # board-3d simulator). With enough views, use the cluster (per-view) sandwich
+    # H^-1 (sum_k g_k g_k^T) H^-1, g_k = J_k^T r_k, scaled by K / (K - 6) for the 6 fitted
+    # parameters (the g_k sum to zero at the optimum).
+    # With fewer views that estimate is too noisy (rank < 6 below 7 views): model the camera
+    # plane error instead as one 3x3 covariance shared by the views (offset and two tilts),
+    # pooled from each view's least-squares plane correction to its residuals, scaled by
+    # 3K / (3K - 6), and propagated through the refinement.
+    n_views = len(pts)
+    ends = np.cumsum([len(P) for P in pts])
+    blocks = list(zip(np.r_[0, ends[:-1]], ends, strict=True))
+    if n_views >= _MIN_VIEWS_CLUSTER_COV:
+        G = np.array([J[a:b].T @ r[a:b] for a, b in blocks])
+        cov = cov + n_views / (n_views - 6) * H_inv @ (G.T @ G) @ H_inv
+        cov_kind = (
+            "per-view cluster sandwich H^-1 (sum_k g_k g_k^T) H^-1 * K/(K-6) plus "
+            "s^2 (J^T J)^-1, of the point-to-plane refinement"
+        )
+    else:
+        A, theta = [], []
+        for (a, b), P, n in zip(blocks, pts, nc, strict=True):
+            # centred on the board, so a view's (tilt, tilt, offset) are alike across views
+            X = se3.transform_points(T, P)
+            X = X - X.mean(axis=0)
+            e1 = np.cross(n, np.eye(3)[int(np.argmin(np.abs(n)))])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(n, e1)
+            Ak = np.column_stack([_plane_distance(X, e1, 0.0), _plane_distance(X, e2, 0.0),
+                                  np.ones(len(X))])
+            A.append(Ak)
+            theta.append(np.linalg.lstsq(Ak, r[a:b], rcond=None)[0])
+        Th = np.array(theta)
+        S_plane = Th.T @ Th / n_views * (3 * n_views) / (3 * n_views - 6)
+        M = np.zeros((6, 6))
+        for (a, b), Ak in zip(blocks, A, strict=True):
+            JA = J[a:b].T @ Ak
+            M += JA @ S_plane @ JA.T
+        cov = cov + H_inv @ M @ H_inv
+        cov_kind = (
+            "camera-plane error pooled over the views (3x3, offset and tilts) propagated "
+            "through the refinement, plus s^2 (J^T J)^-1"
+        )
     # The refinement chart is Exp(xi) @ T0 (xi in the camera frame); the result's covariance is
     # of a left perturbation at T: Exp(x + d) ~= Exp(J_l(x) d) Exp(x), so map it by J_l(x).
     J_l = se3.se3_left_jacobian(sol.x)
@@ -189,7 +275,7 @@ def calibrate_checkerboard_3d(
         "views": used,
         "iterations": int(sol.nfev),
         "converged": bool(sol.success),
-        "covariance": "Gauss-Newton s^2 (J^T J)^-1 of the point-to-plane refinement",
+        "covariance": cov_kind,
     }
     return CalibrationResult(
         "checkerboard-3d",
@@ -207,5 +293,6 @@ register(
         observation_kinds=("board-scan",),
         calibrate=calibrate_checkerboard_3d,
         defaults=dict(DEFAULTS),
+        scenario="board-3d",
     )
 )

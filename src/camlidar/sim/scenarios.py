@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import importlib
 
-SCENARIO_MODULES: tuple[str, ...] = ("motion_lrf", "pushbroom_rig", "spinning_lidar", "lrf_targets")
+SCENARIO_MODULES: tuple[str, ...] = (
+    "motion_lrf", "pushbroom_rig", "spinning_lidar", "lrf_targets", "board_3d",
+)
 
 
 def load_all() -> None:
