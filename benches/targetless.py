@@ -9,6 +9,7 @@
 
     python benches/targetless.py [--quick] [--trials N] [--sim-trials N] [--skip-sim]
         [--skip-real] [--sets 0,1] [--variants 0,3] [--scans 5,10] [--stats mi,nid] [--verbose]
+        [--streets 10] [--pool-scans 40]
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +38,7 @@ from camlidar.methods.targetless import calibrate_scan_image, default_config, ma
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.pose_search import PoseChart
 from camlidar.progress import progress
-from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+from camlidar.sim.spinning_lidar import draw_spinning_lidar, spinning_lidar_scene
 
 # (label, reader, path, reader options): <= 10 frames each.
 REAL_SETS = [
@@ -255,21 +257,110 @@ def rig_consistency(trials: int, stat: str = "edge") -> list[dict[str, Any]]:
     return rows
 
 
-def sim_study(trials: int, scans: list[int], stats: list[str]) -> list[dict[str, Any]]:
-    """Error spread against the reported uncertainty: CRLB of independent votes and the
-    block-corrected covariance, with the NEES of the latter (6 expected, 95 % of trials
-    below 12.59 when the covariance is honest)."""
+# A simulated trial farther than 2 cm or 0.2 deg from the truth ended in another basin.
+GROSS = (0.02, np.radians(0.2))
+
+
+def _axes_table(v: np.ndarray) -> list[float]:
+    """(6,) tangent vector (m, rad) -> [mm, mm, mm, deg, deg, deg]."""
+    return [float(x) for x in np.r_[v[:3] * 1000.0, np.degrees(v[3:])]]
+
+
+def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
+             t_n: float) -> dict[str, Any]:
+    """Summary of the simulated trials ``recs`` of one scan count and statistic."""
+    e = np.array([r["err"] for r in recs]).reshape(-1, 6)
+    withc = [r for r in recs if "cov" in r]
+    cr = np.array([r["crlb_sigma"] for r in withc]).reshape(-1, 6)
+    sg = np.array([np.sqrt(np.diag(r["cov"])) for r in withc]).reshape(-1, 6)
+    ne = np.array([float(np.asarray(r["err"]) @ np.linalg.solve(r["cov"], r["err"]))
+                   for r in withc])
+    sid = np.array([r["scene"] for r in recs])
+    means = {s: e[sid == s].mean(0) for s in np.unique(sid)}
+    within = e - np.array([means[s] for s in sid]) if len(e) else e
+    n_sc = len(means)
+    # Gross failures (another basin, far outside any stated sigma): counted apart, and
+    # the spread also given without them.
+    gross = (np.linalg.norm(e[:, :3], axis=1) > GROSS[0]) | (
+        np.linalg.norm(e[:, 3:], axis=1) > GROSS[1]
+    ) if len(e) else np.zeros(0, bool)
+    ein = e[~gross]
+    row = {
+        "scans": n,
+        "statistic": stat,
+        "trials": len(e),
+        "failed": fails,
+        "streets": n_sc,
+        "mean_err_mm_deg": _axes_table(e.mean(0)) if len(e) else None,
+        "std_mm_deg": _axes_table(e.std(0, ddof=1)) if len(e) > 1 else None,
+        "rms_mm_deg": _axes_table(np.sqrt((e**2).mean(0))) if len(e) else None,
+        # pooled within-street std (ddof per street) and the street means' std
+        "within_street_std_mm_deg": _axes_table(
+            np.sqrt((within**2).sum(0) / max(len(e) - n_sc, 1))) if len(e) else None,
+        "street_mean_std_mm_deg": _axes_table(
+            np.std(np.array(list(means.values())), 0, ddof=1)) if n_sc > 1 else None,
+        "gross_failures": int(gross.sum()),
+        "inlier_mean_mm_deg": _axes_table(ein.mean(0)) if len(ein) else None,
+        "inlier_std_mm_deg": _axes_table(ein.std(0, ddof=1)) if len(ein) > 1 else None,
+        "inlier_mean_nees": float(ne[~gross].mean()) if len(ne) == len(e) and len(ein)
+        else None,
+        "crlb_mm_deg": _axes_table(np.median(cr, 0)) if len(cr) else None,
+        "sigma_mm_deg": _axes_table(np.median(sg, 0)) if len(sg) else None,
+        "median_tau": float(np.median([r["tau"] for r in withc])) if withc else None,
+        "mean_nees": float(ne.mean()) if len(ne) else None,
+        "median_nees": float(np.median(ne)) if len(ne) else None,
+        "nees_below_12.59": float(np.mean(ne < 12.59)) if len(ne) else None,
+        "mean_s": float(np.mean([r["seconds"] for r in recs])) if recs else None,
+        "wall_s": time.perf_counter() - t_n,
+        "per_trial": recs,
+    }
+    return row
+
+
+def sim_study(
+    trials: int,
+    scans: list[int],
+    stats: list[str],
+    n_scenes: int = 10,
+    pool_scans: int = 40,
+    checkpoint: Callable[[list[dict[str, Any]]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Error spread against the reported uncertainty on a pool of simulated streets.
+
+    ``n_scenes`` streets of ``pool_scans`` stops each (``spinning_lidar_scene``, seeds
+    10000...) are ray cast once. Trial ``t`` of a scan count ``n`` takes street
+    ``t % n_scenes``, a random subset of ``n`` of its stops (all of them for
+    ``n = pool_scans``) and a fresh draw of the sensor noise (range, reflectivity, pixels) and
+    of the nominal's 5 cm / 2 deg perturbation (``draw_spinning_lidar``), then runs the
+    method as users do (``calibrate_scan_image`` with ``default_config``). So the spread
+    mixes noise, start and which stops (as seed 002 drew random scan subsets of one
+    recording), over ten streets rather than one. The spread is also split into the part
+    within a street (each trial minus its street's mean error) and the street means' spread.
+
+    NEES = e^T C^-1 e with C the reported covariance (the CRLB of independent votes times
+    the inflation tau); 6 expected, 95 % of trials below 12.59 when C is honest.
+    ``checkpoint(rows)`` is called after each scan count and every 10 trials (then with the
+    current scan count's trials so far, marked ``partial``), so a long run keeps what it has.
+    """
     rows = []
-    scale = np.r_[1000.0, 1000.0, 1000.0, np.degrees(1.0), np.degrees(1.0), np.degrees(1.0)]
+    t0 = time.perf_counter()
+    pool = [
+        spinning_lidar_scene(10000 + s, scene="street", n_scans=pool_scans, width=414, height=125)
+        for s in progress(range(n_scenes), "ray-cast streets", total=n_scenes)
+    ]
+    print(f"  {n_scenes} streets x {pool_scans} stops ray cast in {time.perf_counter() - t0:.0f} s",
+          flush=True)
     for n in scans:
-        errs: dict[str, list[np.ndarray]] = {s: [] for s in stats}
-        sigs: dict[str, list[np.ndarray]] = {s: [] for s in stats}
-        crlbs: dict[str, list[np.ndarray]] = {s: [] for s in stats}
-        nees: dict[str, list[float]] = {s: [] for s in stats}
+        if not 1 <= n <= pool_scans:
+            raise SystemExit(f"--scans: 1..{pool_scans}, got {n}")
+        per: dict[str, list[dict[str, Any]]] = {s: [] for s in stats}
+        fails = dict.fromkeys(stats, 0)
+        rng = np.random.default_rng(500 + n)
+        t_n = time.perf_counter()
         for k in progress(range(trials), f"{n} scans", total=trials):
-            ds = simulate_spinning_lidar(
-                1000 * n + k, scene="street", n_scans=n, width=414, height=125
-            )
+            sid = k % n_scenes
+            stops = sorted(int(i) for i in rng.choice(pool_scans, size=n, replace=False))
+            ds = draw_spinning_lidar(pool[sid], 100000 * n + k, frames=stops)
             T_true = ds.truth.primary.T
             for stat in stats:
                 try:
@@ -277,46 +368,48 @@ def sim_study(trials: int, scans: list[int], stats: list[str]) -> list[dict[str,
                         ds.observations, stat, default_config(stat), None, stat
                     )
                 except CalibrationError:
+                    fails[stat] += 1
                     continue
                 e = se3.se3_log(res.primary.T @ se3.inverse(T_true))
-                errs[stat].append(e)
                 cov = res.primary.covariance
+                dg = res.diagnostics
+                rec: dict[str, Any] = {"scene": sid, "stops": stops, "err": e.tolist(),
+                                       "seconds": dg["seconds"]}
                 if cov is not None:
-                    sigs[stat].append(np.sqrt(np.diag(cov)))
-                    dg = res.diagnostics
-                    crlbs[stat].append(
-                        np.r_[np.asarray(dg["crlb_sigma_mm"]) / 1000.0,
-                              np.radians(dg["crlb_sigma_deg"])]
-                    )
-                    nees[stat].append(float(e @ np.linalg.solve(cov, e)))
+                    rec["cov"] = np.asarray(cov).tolist()
+                    rec["tau"] = dg["covariance_inflation"]
+                    rec["crlb_sigma"] = np.r_[np.asarray(dg["crlb_sigma_mm"]) / 1000.0,
+                                              np.radians(dg["crlb_sigma_deg"])].tolist()
+                per[stat].append(rec)
+            if checkpoint is not None and (k + 1) % 10 == 0 and k + 1 < trials:
+                # rows so far plus this scan count's trials so far (a long run keeps them)
+                checkpoint(rows + [_sim_row(n, st, per[st], fails[st], t_n) | {"partial": True}
+                                   for st in stats])
         for stat in stats:
-            e = np.array(errs[stat])
-            sg = np.array(sigs[stat])
-            cr = np.array(crlbs[stat])
-            ne = np.array(nees[stat])
-            row = {
-                "scans": n,
-                "statistic": stat,
-                "trials": len(e),
-                "mean_err_mm_deg": (e.mean(0) * scale).tolist() if len(e) else None,
-                "std_mm_deg": (e.std(0, ddof=1) * scale).tolist() if len(e) > 1 else None,
-                "rms_mm_deg": (np.sqrt((e**2).mean(0)) * scale).tolist() if len(e) else None,
-                "crlb_mm_deg": (np.median(cr, 0) * scale).tolist() if len(cr) else None,
-                "sigma_mm_deg": (np.median(sg, 0) * scale).tolist() if len(sg) else None,
-                "mean_nees": float(ne.mean()) if len(ne) else None,
-                "nees_below_12.59": float(np.mean(ne < 12.59)) if len(ne) else None,
-            }
+            row = _sim_row(n, stat, per[stat], fails[stat], t_n)
             rows.append(row)
 
             def fmt(v: Any) -> Any:
-                return np.round(v, 2) if v else "-"
+                return np.round(v, 3) if v else "-"
 
             print(
-                f"  sim street {n:3d} scans {stat:5s} trials {len(e):3d}  "
-                f"std(mm,deg) {fmt(row['std_mm_deg'])}  CRLB {fmt(row['crlb_mm_deg'])}  "
-                f"sigma {fmt(row['sigma_mm_deg'])}  NEES {row['mean_nees']}",
+                f"  sim street {n:3d} scans {stat:5s} trials {row['trials']:3d} "
+                f"(failed {fails[stat]})\n"
+                f"    mean(mm,deg) {fmt(row['mean_err_mm_deg'])}\n"
+                f"    std          {fmt(row['std_mm_deg'])}\n"
+                f"    gross failures {row['gross_failures']}; without them: mean "
+                f"{fmt(row['inlier_mean_mm_deg'])} std {fmt(row['inlier_std_mm_deg'])} "
+                f"NEES {row['inlier_mean_nees']}\n"
+                f"    within       {fmt(row['within_street_std_mm_deg'])}\n"
+                f"    street means {fmt(row['street_mean_std_mm_deg'])}\n"
+                f"    CRLB         {fmt(row['crlb_mm_deg'])}\n"
+                f"    sigma        {fmt(row['sigma_mm_deg'])}  tau {row['median_tau']}\n"
+                f"    NEES mean {row['mean_nees']:.1f} median {row['median_nees']:.1f} "
+                f"below 12.59 {row['nees_below_12.59']:.0%}  {row['mean_s']:.1f} s/trial",
                 flush=True,
             )
+        if checkpoint is not None:
+            checkpoint(rows)
     return rows
 
 
@@ -333,6 +426,8 @@ def main() -> int:
     ap.add_argument("--verbose", action="store_true", help="print every real-data trial")
     ap.add_argument("--scans", default=None, help="comma-separated scan counts for (a)")
     ap.add_argument("--stats", default="mi,nid,chi2", help="comma-separated statistics for (a)")
+    ap.add_argument("--streets", type=int, default=None, help="streets in the pool (a); 10")
+    ap.add_argument("--pool-scans", type=int, default=None, help="stops per street (a); 40")
     ap.add_argument("--out", default="targetless.json", help="JSON file name in benches/out")
     args = ap.parse_args()
     trials = args.trials or (6 if args.quick else 20)
@@ -341,6 +436,8 @@ def main() -> int:
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {sys.version.split()[0]}")
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     out: dict[str, Any] = {"trials": trials}
+    d = Path(__file__).resolve().parent / "out"
+    d.mkdir(exist_ok=True)
     with threadpool_limits(1):
         if not args.skip_real:
             print("(b) real KITTI: set, variant, within 0.5deg/5cm, within 0.2deg/3cm, medians")
@@ -354,9 +451,14 @@ def main() -> int:
             scans = [5, 10] if args.quick else [5, 10, 20, 40]
             if args.scans:
                 scans = [int(v) for v in args.scans.split(",")]
-            out["sim"] = sim_study(sim_trials, scans, args.stats.split(","))
-    d = Path(__file__).resolve().parent / "out"
-    d.mkdir(exist_ok=True)
+            streets = args.streets or (2 if args.quick else 10)
+            pool_scans = args.pool_scans or max(max(scans), 10 if args.quick else 40)
+            def keep(rows: list[dict[str, Any]]) -> None:
+                (d / args.out).write_text(json.dumps({**out, "sim": rows}, indent=1))
+
+            out["sim"] = sim_study(
+                sim_trials, scans, args.stats.split(","), streets, pool_scans, keep
+            )
     out["load_average_end"] = os.getloadavg()[0]
     print(f"load average at end: {out['load_average_end']:.1f}")
     (d / args.out).write_text(json.dumps(out, indent=1))

@@ -79,6 +79,8 @@ DEFAULTS: dict[str, Any] = {
     "blur_levels_px": [4.0, 2.0, 1.0],
     "optimizer": "bb",
     "max_iterations": 60,
+    # smallest compass step (1 = 1 cm / 0.1 deg) of a final search after the ascent; 0 = off
+    "final_step": 0.02,
     "restarts": 0,
     "coarse_restarts": 1,
     "seed": 0,
@@ -284,6 +286,11 @@ def calibrate_scan_image(
     restarts = option_int(config, "restarts", 0, 50)
     coarse_restarts = option_int(config, "coarse_restarts", 0, 50)
     max_iter = option_int(config, "max_iterations", 1, 10000)
+    final_step = float(config.get("final_step", 0.0))
+    if not 0.0 <= final_step <= 0.5:
+        raise InputFormatError(
+            f"option final_step: expected 0 (off) .. 0.5 (scaled units), got {final_step!r}"
+        )
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
     if any(not b >= 0 for b in levels):
         raise InputFormatError(f"option blur_levels_px: blur must be >= 0, got {levels}")
@@ -420,6 +427,16 @@ def calibrate_scan_image(
         iterations = local.iterations
         converged = local.converged
         T = chart.transform(local.s)
+        # The ascent's gradient takes 1-unit central differences (1 cm, 0.1 deg), far wider
+        # than the CRLB (~1 mm, ~0.005 deg on a 10-scan street), and stops short: in
+        # simulation its end scored *below* the truth, on the ridge of the coupled
+        # translation-down / pitch direction. A compass search with sub-unit steps climbs
+        # to the peak (half the bias there; 85-230 more evaluations).
+        if final_step > 0:
+            fchart = PoseChart(T)
+            fine = compass_search(cost, fchart, start_step=0.5, min_step=final_step)
+            evals += fine.evaluations
+            T = fchart.transform(fine.s)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
