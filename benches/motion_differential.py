@@ -15,20 +15,22 @@ converged.
 
 Variants on the same data and starts (``--variants``): ``default`` (rotation-only global
 stage on strongly smoothed images from the guess and from the guess rotated by 10 deg about
-±x, ±y, ±z of the camera, then Levenberg–Marquardt coarse to fine), ``single`` (the global
-stage from the guess alone, ``multistart_deg=[]``, the earlier default), ``lm``
+±x, ±y, ±z of the camera, then Levenberg–Marquardt coarse to fine at 3 and 1 px), ``single``
+(the global stage from the guess alone, ``multistart_deg=[]``, the earlier default), ``lm``
 (Levenberg–Marquardt alone, the seed's local method, ``global_sigmas=[]``,
 ``multistart_deg=[]``), ``keep3`` (the three best distinct minima of the global stage each
-refined, the lowest objective kept, ``multistart_keep=3``) and ``handeye`` (the guess's
+refined, the lowest objective kept, ``multistart_keep=3``), ``handeye`` (the guess's
 rotation replaced by the closed-form hand-eye rotation of image and laser rotations,
-``rotation_start=auto``). The fiducial motion is the dataset's
+``rotation_start=auto``) and ``fine321`` (fine scales ``sigmas=[3, 2, 1]``, the 1 px fit
+started from the 3 px and from the 2 px result, the lower objective kept; ``--sigmas 3,2,1``
+uses them for the reference too). The fiducial motion is the dataset's
 given laser motion (truth + 0.05 deg / 2 mm noise per step). The cost at the truth and at
 the reference is printed per scene (is the offset of the minimum the cost's or the data's?).
 The seed's table: complex/good 10 deg, complex/little 7 deg, simple/good 5 deg,
 simple/little none.
 
     python benches/motion_differential.py [--quick] [--rate-hz 3] [--variants default,single,lm]
-        [--scenes complex/little,...] [--angles 10,15] [--trials N]
+        [--scenes complex/little,...] [--angles 10,15] [--trials N] [--sigmas 3,2,1]
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {
     "lm": ("LM only", {"global_sigmas": [], "multistart_deg": []}),
     "keep3": ("keep 3", {"multistart_keep": 3}),
     "handeye": ("hand-eye rot.", {"rotation_start": "auto"}),
+    "fine321": ("fine [3, 2, 1]", {"sigmas": [3.0, 2.0, 1.0]}),
 }
 ROT_TOL_DEG = 0.25
 TRANS_TOL_M = 0.025
@@ -178,6 +181,9 @@ def main() -> int:
     ap.add_argument("--angles", default=None,
                     help="comma-separated initial rotation errors, degrees")
     ap.add_argument("--trials", type=int, default=None, help="start directions per angle")
+    ap.add_argument("--sigmas", default=None,
+                    help="comma-separated fine smoothing scales (px) for the reference and "
+                         "every variant, e.g. 3,2,1 (default: the method's)")
     ap.add_argument("--crlb", action="store_true",
                     help="only the Cramér–Rao bound per scene at 1 and 3 px smoothing")
     args = ap.parse_args()
@@ -209,7 +215,8 @@ def main() -> int:
         ds = simulate_motion_lrf(seed=11, motion="general", steps=steps, rate_hz=args.rate_hz,
                                  complexity=cx, texture=tex)
         X = ds.truth.primary.T
-        base = resolve_config(m, {"motion": "given"})
+        base = resolve_config(m, {"motion": "given", **(
+            {"sigmas": [float(v) for v in args.sigmas.split(",")]} if args.sigmas else {})})
         try:
             ref = m.calibrate(ds.observations, {**base, **VARIANTS["lm"][1]},
                               _start(X, 0.0, np.random.default_rng(1)))
@@ -288,8 +295,10 @@ def main() -> int:
     out.mkdir(exist_ok=True)
     subset = len(scenes) < len(SCENES) or bool(args.angles) or args.trials is not None
     path = out / (f"motion_differential_{args.rate_hz:g}hz" + ("_quick" if args.quick else "")
-                  + ("_subset" if subset else "") + ".json")
+                  + ("_subset" if subset else "")
+                  + (f"_sigmas{args.sigmas.replace(',', '-')}" if args.sigmas else "") + ".json")
     path.write_text(json.dumps({"quick": args.quick, "rate_hz": args.rate_hz,
+                                "sigmas": args.sigmas,
                                 "angles_deg": angles, "trials": trials,
                                 "variants": variants,
                                 "tolerance": {"rotation_deg": ROT_TOL_DEG,

@@ -37,8 +37,17 @@ within ``multistart_merge_deg`` of a better one are merged, and the ``multistart
 (default 1) lowest go on through the other scales and each through Levenberg–Marquardt,
 the lowest final objective kept. Then Levenberg–Marquardt-type least squares
 (scipy's trust-region solver) runs coarse to fine over the smoothing scales ``sigmas``
-(pixels) on all points and all six parameters (with the global stage off,
+(pixels, default 3 and 1) on all points and all six parameters (with the global stage off,
 ``multistart_deg`` applies to the coarsest of these instead, ranked by the flow score).
+At the finest scale the cost is rough: the minimum next to the truth can have a basin only a
+few tenths of a degree wide with minima of higher or lower cost beside it, and which one the
+fit reaches depends on where the coarser scales left it. With three or more ``sigmas`` the
+finest fit starts from the result of every coarser scale (``finest_from_every_scale``,
+default on; off: from the last only) and keeps the lowest objective. ``sigmas=[3, 2, 1]``
+widens the basin in the complex room with good texture from 10 to 20 deg (the 2 px scale
+carries the fit into the narrow basin that the step from 3 px overshoots) but in the one with
+little texture the fits, the one from the truth included, then spread over three minima
+(benches/motion_differential.py ``--sigmas 3,2,1``); it is not the default for that reason.
 Basins and times per scene are in the README (benches/motion_differential.py).
 The robust loss (``loss``, ``f_scale``) is applied by transforming the rows
 (``sign(r) sqrt(rho)``) so that a Gaussian prior on the translation (``translation_prior_m``
@@ -114,6 +123,7 @@ DEFAULTS: dict[str, Any] = {
     "motion": "auto",
     "warp": True,
     "sigmas": [3.0, 1.0],
+    "finest_from_every_scale": True,
     "global_sigmas": [10.0, 6.0],
     "global_step_deg": 6.0,
     "global_subsample": 2,
@@ -509,6 +519,32 @@ def _lsq(problem: DifferentialProblem, pairs: list[FlowPair], T0: Array, theta_t
     return T, np.asarray(sol.x[6:]), sol
 
 
+def _finest_scale(problem: DifferentialProblem, fine: list[FlowPair],
+                  coarse: list[tuple[float | None, Array, Array]], cfg: Mapping[str, Any],
+                  max_nfev: int, prior: _Prior | None) -> tuple[Array, Array, Any, dict[str, Any]]:
+    """Levenberg–Marquardt at the finest scale; returns ``(T, twist tail, scipy result, diag)``.
+
+    ``coarse`` holds ``(sigma, T_cam0_lrf (4, 4), twist tail)`` after each coarser scale, in
+    order. The fit starts from the last of them, and with ``finest_from_every_scale`` also
+    from each earlier one; the lowest objective wins. At 1 px the cost is rough: the minimum
+    next to the truth can have a basin a few tenths of a degree wide, with minima of higher
+    cost beside it, and which of them the fit reaches depends on where the coarser scales
+    left it; the objective tells them apart (benches/motion_differential.py).
+    """
+    starts = coarse if bool(cfg["finest_from_every_scale"]) else coarse[-1:]
+    best: tuple[Array, Array, Any] | None = None
+    costs: list[float] = []
+    won: float | None = None
+    for sigma, T_s, tail_s in reversed(starts):
+        T, tail, sol = _lsq(problem, fine, T_s, tail_s, cfg, max_nfev, prior)
+        costs.append(float(sol.cost))
+        if best is None or float(sol.cost) < float(best[2].cost):
+            best, won = (T, tail, sol), sigma
+    assert best is not None
+    return (*best, {"finest_start_sigmas": [s for s, _, _ in reversed(starts)],
+                    "finest_costs": costs, "finest_start_sigma": won})
+
+
 def solve_differential(
     problem: DifferentialProblem, T_init: Array, config: Mapping[str, Any]
 ) -> tuple[Array, Array, dict[str, Any]]:
@@ -565,26 +601,34 @@ def solve_differential(
         scores = list(global_diag.pop("start_scores"))
     sol = None
     candidate_costs: list[float] = []
+    finest_diag: dict[str, Any] = {}
     if use_global:
         # Each minimum the global stage kept is refined through every scale, and the lowest
         # objective at the finest (robust flow cost plus the priors, what LM minimises) wins:
         # the coarse scores of different minima are too close to rank them reliably.
         best: tuple[float, Array, Array, Any] | None = None
         for i_s, T_s in enumerate(global_starts):
-            T_c, tail_c, sol_c = T_s, tail, None
-            for level, sigma in enumerate(sigmas):
-                pairs = fine if level == len(sigmas) - 1 else problem.pairs(sigma)
-                T_c, tail_c, sol_c = _lsq(problem, pairs, T_c, tail_c, cfg, max_nfev, prior)
-            assert sol_c is not None
+            coarse: list[tuple[float | None, Array, Array]] = [(None, T_s, tail)]
+            for sigma in sigmas[:-1]:
+                T_c, tail_c, _ = _lsq(problem, problem.pairs(sigma), coarse[-1][1],
+                                      coarse[-1][2], cfg, max_nfev, prior)
+                coarse.append((sigma, T_c, tail_c))
+            T_c, tail_c, sol_c, fin = _finest_scale(problem, fine, coarse[1:] or coarse, cfg,
+                                                    max_nfev, prior)
             candidate_costs.append(float(sol_c.cost))
             if best is None or float(sol_c.cost) < best[0]:
                 best = (float(sol_c.cost), T_c, tail_c, sol_c)
+                finest_diag = fin
                 global_diag["global_start_kept"] = global_diag["global_candidates"][i_s]
                 global_diag["global_rotation_change_deg"] = float(np.degrees(
                     se3.rotation_angle(T_s[:3, :3] @ T_init[:3, :3].T)))
         assert best is not None
         _, T, tail, sol = best
-    for level, sigma in enumerate([] if use_global else sigmas):
+    # Without the global stage the coarse levels run here (the first with the multistart);
+    # the finest level follows from their results (all of them: see _finest_scale).
+    n_coarse = len(sigmas) if len(sigmas) == 1 else len(sigmas) - 1
+    coarse_lm: list[tuple[float | None, Array, Array]] = []
+    for level, sigma in enumerate([] if use_global else sigmas[:n_coarse]):
         pairs = fine if level == len(sigmas) - 1 else problem.pairs(sigma)
         starts = _starts(T, list(cfg["multistart_deg"])) if level == 0 else [T]
         best = None
@@ -603,6 +647,9 @@ def solve_differential(
         if level == 0 and len(starts) > 1:
             # Polish the chosen start at the coarse scale with the full iteration budget.
             T, tail, sol = _lsq(problem, pairs, T, tail, cfg, max_nfev, prior)
+        coarse_lm.append((sigma, T, tail))
+    if not use_global and len(sigmas) > 1:
+        T, tail, sol, finest_diag = _finest_scale(problem, fine, coarse_lm, cfg, max_nfev, prior)
     assert sol is not None
     theta = np.concatenate([np.zeros(6), tail])
     n_valid = _valid_count(problem, fine, T, theta, eps, bool(cfg["warp"]))
@@ -630,6 +677,7 @@ def solve_differential(
         "start_scores": [float(s) for s in scores],
         "candidate_costs": candidate_costs,
         **global_diag,
+        **finest_diag,
         "cost": float(sol.cost),
         "score": _score(r, n_valid, loss, f),
         "rms_normal_flow_px": float(np.sqrt(np.sum(r * r) / max(n_valid, 1))),

@@ -1,0 +1,52 @@
+"""The differential method's fine scales ``[3, 2, 1]``: the finest fit from every coarser one.
+
+The start is where the global stage ended on the benchmark's complex room with good texture
+(benches/motion_differential.py, the 15 deg start that the default fine scales ``[3, 1]``
+miss): 0.32 deg and 2 cm off the truth. From there Levenberg–Marquardt at 1 px started
+from the 3 px result stops in a local minimum of higher cost (objective 981 against 864,
+0.66 deg and 19 mm from the minimum reached from the true rotation): at 1 px that minimum's
+basin is only a few tenths of a degree wide, narrower than what the 3 px fit leaves. Started
+from the 2 px result it reaches it, and the lower objective picks that one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from camlidar.geometry import se3
+from camlidar.methods.motion_differential import DEFAULTS, build_problem, solve_differential
+
+
+@pytest.fixture(scope="module")
+def room():
+    from camlidar.sim.motion_lrf import simulate_motion_lrf
+
+    # The benchmark's scene: image noise, 0.05 deg / 2 mm noise on the given laser motions.
+    return simulate_motion_lrf(seed=11, motion="general", steps=9, rate_hz=3.0,
+                               complexity="complex", texture="good")
+
+
+def test_finest_fit_from_two_pixels_escapes_the_higher_minimum(room):
+    cfg = {**DEFAULTS, "motion": "given", "global_sigmas": [], "multistart_deg": [],
+           "sigmas": [3.0, 2.0, 1.0]}
+    problem = build_problem(room.observations, cfg)
+    X = room.truth.primary.T
+    start = se3.make_transform(
+        se3.so3_exp(np.radians([-0.2859, -0.0073, -0.1375])) @ X[:3, :3],
+        X[:3, 3] + [-0.0053, 0.0138, 0.0135])
+    T, _, d = solve_differential(problem, start, cfg)
+    assert cfg["finest_from_every_scale"]
+    # Both local minima are found; the lower one, reached from 2 px, is kept (measured
+    # objectives 864.3 from 2 px, 980.5 from 3 px).
+    assert d["finest_start_sigmas"] == [2.0, 3.0]
+    c2, c3 = d["finest_costs"]
+    assert c3 > c2 + 50.0 and d["finest_start_sigma"] == 2.0 and d["cost"] == c2
+    # The reference: the minimum reached from the true rotation (the benchmark's definition
+    # of convergence), same translation offset; from there the 2 px result alone suffices.
+    T_ref, _, d_ref = solve_differential(problem, se3.make_transform(X[:3, :3], start[:3, 3]),
+                                         {**cfg, "finest_from_every_scale": False})
+    # Measured 0.000 deg / 0.0 mm from it, objective 864.3 at both.
+    assert np.degrees(se3.rotation_angle(T[:3, :3] @ T_ref[:3, :3].T)) < 0.05
+    assert np.linalg.norm(T[:3, 3] - T_ref[:3, 3]) < 0.002
+    assert abs(d["cost"] - d_ref["cost"]) < 1.0
