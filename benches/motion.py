@@ -16,8 +16,12 @@
 (f) motion-discrete over several scenario seeds (general motion): error spread and NEES of
     the reported covariance (chi-square with 6 degrees of freedom when honest), for each
     translation noise per step of the fiducial motions given.
+(g) The Cramér-Rao bound of the same joint problem on the scenarios' true motions with
+    idealised image points: what the fiducial noise alone leaves of the lever arm.
+(h) One scene fixed, only the fiducial noise redrawn: the reported covariance against the
+    spread of the estimates, and the offset the image tracks add.
 
-    python benches/motion.py [--quick] [--sections abcdef] [--fiducial-noise-mm 0.5,1,2]
+    python benches/motion.py [--quick] [--sections abcdefgh] [--fiducial-noise-mm 0.5,1,2]
 """
 
 from __future__ import annotations
@@ -241,7 +245,8 @@ def bench_discrete(steps: int) -> list[dict[str, Any]]:
 
 
 def bench_discrete_trials(
-    steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True
+    steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True,
+    image_scale: bool = True, told_m: float | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """motion-discrete (joint, given fiducial motions) over scenario seeds: error and NEES.
 
@@ -249,16 +254,21 @@ def bench_discrete_trials(
     method is told that noise (``fiducial_sigma_*``), as a user with known odometry would;
     ``estimate`` is the method's ``estimate_fiducial_sigma``. ``fiducial_noise_m`` 0 gives exact
     fiducial motions (the method told 0.1 mm / 0.002 deg, its sigmas must be positive): what
-    the images alone leave.
+    the images alone leave. ``told_m`` tells the method another translation noise than the
+    simulated one (0.05 deg of rotation noise then too): exact motions told 2 mm show what
+    the images add at the weights that 2 mm per step gives them.
     """
     sc = get_scenario("motion-lrf")
     m = get_method("motion-discrete")
     exact = fiducial_noise_m == 0
-    cfg = resolve_config(m, {"fiducial_sigma_m": 1e-4 if exact else fiducial_noise_m,
-                             "fiducial_sigma_deg": 0.002 if exact else 0.05,
+    told_exact = exact and told_m is None
+    cfg = resolve_config(m, {"fiducial_sigma_m": 1e-4 if told_exact else (
+                                 fiducial_noise_m if told_m is None else told_m),
+                             "fiducial_sigma_deg": 0.002 if told_exact else 0.05,
                              "fiducial_sigma_floor_m": 1e-4 if exact else 0.0002,
                              "fiducial_sigma_floor_deg": 0.002 if exact else 0.005,
-                             "estimate_fiducial_sigma": estimate})
+                             "estimate_fiducial_sigma": estimate,
+                             "estimate_image_scale": image_scale})
     rows = []
     for seed in seeds:
         ds = sc.simulate(seed=seed, motion="general", steps=steps, images=True,
@@ -279,8 +289,11 @@ def bench_discrete_trials(
             J = np.hstack([np.eye(3), -se3.hat(est.T[:3, 3])])
             sig_xyz = 1000 * np.sqrt(np.diag(J @ est.covariance @ J.T))
         rows.append({"poses": steps, "fiducial_noise_mm": 1000 * fiducial_noise_m,
+                     "told_mm": float(1000 * cfg["fiducial_sigma_m"]),
                      "estimated": estimate, "seed": seed,
                      "pairs": r.diagnostics["n_pairs"],
+                     "image_variance_factor": r.diagnostics.get("image_variance_factor",
+                                                                1.0),
                      "rot_err_deg": e.rotation_deg, "trans_err_mm": e.translation_m * 1000,
                      "nees": e.nees, "time_s": dt,
                      "err_xyz_mm": " ".join(f"{v:.1f}" for v in err_xyz),
@@ -295,6 +308,131 @@ def bench_discrete_trials(
                "nees_mean": float(np.mean(a[:, 2])),
                # chi-square(6) 95 % point: about 1 in 20 trials should exceed it.
                "nees_above_12.6": int(np.sum(a[:, 2] > 12.59))}
+    return rows, summary
+
+
+def _true_steps(seed: int, steps: int) -> tuple[Any, np.ndarray]:
+    """The scenario's true extrinsic and per-step laser motions (no images rendered)."""
+    ds = get_scenario("motion-lrf").simulate(seed=seed, motion="general", steps=steps,
+                                             images=False, motion_noise_m=0.0,
+                                             motion_noise_deg=0.0)
+    return ds.truth.extrinsics[0].T, np.asarray(ds.observations.laser_motions)
+
+
+def bench_discrete_crlb(
+    steps_list: list[int], seeds: list[int], noises_mm: list[float],
+    pair_steps: tuple[int, ...] = (1, 2, 3), px: float = 0.2, points: int = 400,
+) -> list[dict[str, Any]]:
+    """Cramér-Rao bound of the joint problem (X and every step) on the scenario's true steps.
+
+    The images are idealised: per image pair ``points`` points spread over the first image
+    at 1.5-6 m depth, kept where they stay in view of the second, with independent
+    ``px``-pixel noise; the fiducial motions carry ``noise_mm`` / 0.05 deg per step. The
+    bound is the inverse of the joint information at the truth with the steps
+    marginalised (``joint_discrete``'s model covariance, no iterations).
+    """
+    from camlidar.optim.handeye_epipolar import EpipolarPair, joint_discrete
+
+    f, cx, cy, w, h = 260.0, 160.0, 120.0, 320.0, 240.0
+    rows = []
+    for steps in steps_list:
+        for seed in seeds:
+            X, B = _true_steps(seed, steps)
+            rng = np.random.default_rng(1000 + seed)
+            pairs = []
+            for k in pair_steps:
+                for a in range(B.shape[0] - k + 1):
+                    A = X @ se3.compose(*B[a:a + k]) @ se3.inverse(X)
+                    uv = rng.uniform([0.0, 0.0], [w, h], (points, 2))
+                    z = rng.uniform(1.5, 6.0, points)
+                    P = np.column_stack([(uv - [cx, cy]) / f * z[:, None], z])
+                    P1 = se3.transform_points(se3.inverse(A), P)
+                    front = P1[:, 2] > 0.5
+                    P, P1 = P[front], P1[front]
+                    u1 = P1[:, :2] / P1[:, 2:] * f + [cx, cy]
+                    seen = (u1[:, 0] > 0) & (u1[:, 0] < w) & (u1[:, 1] > 0) & (u1[:, 1] < h)
+                    if seen.sum() < 30:
+                        continue
+                    x0 = P[seen, :2] / P[seen, 2:] + rng.normal(0, px / f, (int(seen.sum()), 2))
+                    x1 = P1[seen, :2] / P1[seen, 2:] + rng.normal(0, px / f,
+                                                                   (int(seen.sum()), 2))
+                    pairs.append(EpipolarPair(x0, x1, (a, a + k)))
+            for mm in noises_mm:
+                sol, _ = joint_discrete(pairs, B, X, f, planar=False,
+                                        fiducial_sigma=(max(mm, 1e-6) / 1000,
+                                                        np.radians(0.05)),
+                                        covariance="model", max_evaluations=0)
+                C = sol.covariance
+                # Translation of X under the left perturbation: rho + phi x t.
+                J = np.hstack([np.eye(3), -se3.hat(X[:3, 3])])
+                sd = 1000 * np.sqrt(np.diag(J @ C @ J.T))
+                rows.append({"poses": steps, "seed": seed, "fiducial_noise_mm": mm,
+                             "pairs": len(pairs),
+                             "crlb_trans_mm": float(np.sqrt(np.sum(sd**2))),
+                             "crlb_xyz_mm": " ".join(f"{v:.1f}" for v in sd),
+                             "crlb_rot_deg": float(np.degrees(np.sqrt(np.trace(C[3:, 3:]))))})
+    return rows
+
+
+def bench_discrete_fixed_scene(
+    steps: int, seed: int, draws: int, noise_mm: float, image_scale: bool,
+    estimate_fiducial: bool = False,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Scene and images fixed, only the fiducial noise redrawn: does the covariance match?
+
+    The image pairs are tracked once (rotation predicted by the truth), then the joint solve
+    (the method's defaults, ``estimate_image_scale`` as given) runs on ``draws`` fiducial
+    draws (truth + ``noise_mm`` / 0.05 deg per step, the method told that noise). The spread
+    of the estimates about their mean is the fiducial noise's part of the error; their mean
+    is what the images (tracking errors) add.
+    """
+    from camlidar.methods import motion_discrete as md
+    from camlidar.optim.handeye_epipolar import joint_discrete
+    from camlidar.sim.noise import perturb_pose
+
+    ds = get_scenario("motion-lrf").simulate(seed=seed, motion="general", steps=steps,
+                                             images=True, motion_noise_m=0.0,
+                                             motion_noise_deg=0.0)
+    X = ds.truth.extrinsics[0].T
+    cfg = {**md.DEFAULTS}
+    setup = md.discrete_setup(ds.observations, cfg)
+    pairs, _ = md.track_pairs(ds.observations, cfg, setup, X, setup.B0)
+    focal = float(ds.observations.camera.K[0, 0])
+    st, sr = noise_mm / 1000, float(np.radians(0.05))
+    X0 = se3.se3_exp([0.01, -0.01, 0.01, 0.01, -0.01, 0.005]) @ X
+    rng = np.random.default_rng(1234)
+    rows, errs, covs = [], [], []
+    for d in range(draws):
+        Bm = np.array([perturb_pose(B, st, sr, rng) for B in setup.B0])
+        sol, _ = joint_discrete(pairs, Bm, X0, focal, planar=False, fiducial_sigma=(st, sr),
+                                estimate_fiducial_sigma=estimate_fiducial,
+                                estimate_image_scale=image_scale)
+        e = se3.se3_log(sol.T_cam0_lrf @ se3.inverse(X))
+        errs.append(e)
+        covs.append(sol.covariance)
+        rows.append({"draw": d, "trans_err_mm": float(1000 * np.linalg.norm(e[:3])),
+                     "nees": float(e @ np.linalg.solve(sol.covariance, e)),
+                     "image_variance_factor": sol.image_variance_factor})
+    E, C = np.array(errs), np.mean(covs, axis=0)
+    mu = E.mean(axis=0)
+    S = np.cov(E.T)
+    L = np.linalg.cholesky(C)
+    Li = np.linalg.inv(L)
+    about = [float((e - mu) @ np.linalg.solve(c, e - mu)) for e, c in zip(errs, covs, strict=True)]
+    summary = {
+        "poses": steps, "seed": seed, "draws": draws, "fiducial_noise_mm": noise_mm,
+        "image_scale": image_scale, "fiducial_sigma_estimated": estimate_fiducial,
+        "mean_err_rho_mm": " ".join(f"{v:.1f}" for v in 1000 * mu[:3]),
+        "spread_rho_mm": " ".join(f"{v:.1f}" for v in 1000 * np.sqrt(np.diag(S)[:3])),
+        "reported_rho_mm": " ".join(f"{v:.1f}" for v in 1000 * np.sqrt(np.diag(C)[:3])),
+        "nees_mean": float(np.mean([r["nees"] for r in rows])),
+        "nees_about_mean": float(np.mean(about)),
+        # Eigenvalues of the spread in units of the reported covariance: all near 1 when
+        # the covariance describes what the fiducial noise does.
+        "spread_over_reported": " ".join(f"{v:.2f}"
+                                         for v in np.linalg.eigvalsh(Li @ S @ Li.T)),
+        "trans_err_mm_median": float(np.median([r["trans_err_mm"] for r in rows])),
+    }
     return rows, summary
 
 
@@ -315,7 +453,8 @@ def _fmt(v: Any) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="fewer trials and steps")
-    ap.add_argument("--sections", default="abcdef", help="which sections to run (default abcdef)")
+    ap.add_argument("--sections", default="abcdefgh",
+                    help="which sections to run (default abcdefgh)")
     ap.add_argument("--fiducial-noise-mm", default="2",
                     help="section (f): comma-separated translation noise per step of the "
                          "fiducial motions, mm (default 2)")
@@ -326,6 +465,16 @@ def main() -> int:
     ap.add_argument("--seeds", default="",
                     help="section (f): comma-separated scenario seeds (default 0..7, 0..1 with "
                          "--quick)")
+    ap.add_argument("--no-image-scale", action="store_true",
+                    help="sections (f), (h): estimate_image_scale=false (the image pairs' "
+                         "motions as certain as their point residuals say, the earlier model)")
+    ap.add_argument("--fiducial-sigma-mm", type=float, default=None,
+                    help="section (f): the translation noise per step the method is told, "
+                         "mm (default: the simulated one)")
+    ap.add_argument("--draws", type=int, default=0,
+                    help="section (h): fiducial-noise draws (default 30, 5 with --quick)")
+    ap.add_argument("--pair-steps", default="1,2,3",
+                    help="section (g): comma-separated frames apart of the image pairs")
     ap.add_argument("--fixed-fiducial-sigma", action="store_true",
                     help="section (f): estimate_fiducial_sigma=false (the method takes the "
                          "fiducial noise as given)")
@@ -393,22 +542,72 @@ def main() -> int:
                           f"{0.05 if mm else 0:g} deg per step) over scenario seeds {seeds}, "
                           f"general motion, {n_poses} poses")
                     rows, summary = bench_discrete_trials(
-                        n_poses, seeds, mm / 1000, estimate=not args.fixed_fiducial_sigma)
+                        n_poses, seeds, mm / 1000, estimate=not args.fixed_fiducial_sigma,
+                        image_scale=not args.no_image_scale,
+                        told_m=None if args.fiducial_sigma_mm is None
+                        else args.fiducial_sigma_mm / 1000)
                     out["discrete_trials"] += rows
                     out["discrete_trials_summary"].append(summary)
-                    _table(rows, ["poses", "fiducial_noise_mm", "estimated", "seed", "pairs",
+                    _table(rows, ["poses", "fiducial_noise_mm", "told_mm", "estimated", "seed",
+                                  "pairs",
+                                  "image_variance_factor",
                                   "rot_err_deg", "trans_err_mm", "nees", "err_xyz_mm",
                                   "sigma_xyz_mm", "time_s"])
             _table(out["discrete_trials_summary"], list(out["discrete_trials_summary"][0]))
+        if "g" in run:
+            seeds = seed_list or list(range(2 if args.quick else 8))
+            ks = tuple(int(v) for v in args.pair_steps.split(","))
+            print(f"(g) Cramér-Rao bound of motion-discrete's joint problem (1 sigma), "
+                  f"scenario seeds {seeds}, general motion, image pairs {list(ks)} frames "
+                  "apart with 400 ideal points at 0.2 px, fiducial noise per step as given "
+                  "/ 0.05 deg")
+            out["discrete_crlb"] = bench_discrete_crlb(poses or [steps], seeds, noises_mm,
+                                                       pair_steps=ks)
+            _table(out["discrete_crlb"], ["poses", "seed", "fiducial_noise_mm", "pairs",
+                                          "crlb_trans_mm", "crlb_xyz_mm", "crlb_rot_deg"])
+            summ = []
+            for n_poses in poses or [steps]:
+                for mm in noises_mm:
+                    v = [r["crlb_trans_mm"] for r in out["discrete_crlb"]
+                         if r["poses"] == n_poses and r["fiducial_noise_mm"] == mm]
+                    summ.append({"poses": n_poses, "fiducial_noise_mm": mm,
+                                 "crlb_trans_mm_median": float(np.median(v)),
+                                 "crlb_trans_mm_min": float(np.min(v)),
+                                 "crlb_trans_mm_max": float(np.max(v))})
+            out["discrete_crlb_summary"] = summ
+            _table(summ, list(summ[0]))
+        if "h" in run:
+            seed = (seed_list or [0])[0]
+            draws = args.draws or (5 if args.quick else 30)
+            out["fixed_scene"], out["fixed_scene_summary"] = [], []
+            for n_poses in poses or [steps]:
+                for mm in noises_mm:
+                    print(f"(h) motion-discrete joint solve, scene seed {seed} fixed "
+                          f"({n_poses} poses, pairs tracked once), {draws} draws of the "
+                          f"fiducial noise {mm:g} mm / 0.05 deg per step")
+                    rows, summary = bench_discrete_fixed_scene(
+                        n_poses, seed, draws, mm, image_scale=not args.no_image_scale,
+                        estimate_fiducial=not args.fixed_fiducial_sigma)
+                    out["fixed_scene"] += rows
+                    out["fixed_scene_summary"].append(summary)
+                    _table([summary], list(summary))
     OUT.mkdir(exist_ok=True)
     # A partial run writes its own file, so it never overwrites the full run's.
-    part = "" if run >= set("abcdef") else "_" + "".join(sorted(run))
+    part = "" if run >= set("abcdefgh") else "_" + "".join(sorted(run))
     if poses:
         part += "_poses" + "-".join(str(v) for v in poses)
     if seed_list:
         part += "_seeds" + "-".join(str(v) for v in seed_list)
     if args.fixed_fiducial_sigma:
         part += "_fixedsigma"
+    if args.no_image_scale:
+        part += "_noimagescale"
+    if args.fiducial_sigma_mm is not None:
+        part += f"_told{args.fiducial_sigma_mm:g}"
+    if "g" in run and args.pair_steps != "1,2,3":
+        part += "_pairs" + args.pair_steps.replace(",", "-")
+    if "g" in run or "h" in run:
+        part += "_noise" + args.fiducial_noise_mm.replace(",", "-")
     path = OUT / (f"motion{part}_quick.json" if args.quick else f"motion{part}.json")
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")

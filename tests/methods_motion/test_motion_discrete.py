@@ -258,3 +258,68 @@ def test_joint_estimates_misstated_fiducial_sigma():
     # Measured: estimated 10.2, truth told 9.0, 0.5 mm told (no estimate) far above.
     assert m["estimated"] < 1.3 * m["truth told"], m
     assert m["0.5 mm told"] > 2.0 * m["estimated"], m
+
+
+def shared_error_scene(rng, c, n_steps=8, npts=100, px_noise=0.2):
+    """Like ``chain_scene``, but every pair's tracks share a camera-motion error ``c`` times
+    the covariance its independent point noise gives (as rendered tracks do: a pair's
+    motion is less certain than its point residuals say)."""
+    B = np.array([se3.se3_exp(np.r_[rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.2, 0.2, 3)])
+                  for _ in range(n_steps)])
+    pairs = []
+    h = 1e-6
+    for s in (1, 2, 3):
+        for j in range(n_steps - s + 1):
+            A = X_TRUE @ se3.compose(*B[j:j + s]) @ se3.inverse(X_TRUE)
+            P = np.column_stack([rng.uniform(-3, 3, npts), rng.uniform(-2, 2, npts),
+                                 rng.uniform(2, 8, npts)])
+            x0 = P[:, :2] / P[:, 2:] + rng.normal(0, px_noise / F, (npts, 2))
+            P1 = se3.transform_points(se3.inverse(A), P)
+            exact = EpipolarPair(x0, P1[:, :2] / P1[:, 2:], (j, j + s))
+            J = np.stack([(symmetric_epipolar(se3.se3_exp(h * e) @ A, exact, F)[:npts]
+                           - symmetric_epipolar(se3.se3_exp(-h * e) @ A, exact, F)[:npts])
+                          / (2 * h) for e in np.eye(6)], axis=1)
+            # Information of the pair's motion: each distance has the noise of both images.
+            lam, V = np.linalg.eigh(J.T @ J / (2 * px_noise**2))
+            keep = lam > 1e-9 * lam[-1]
+            eta = V[:, keep] @ (rng.normal(size=int(keep.sum())) * np.sqrt(c / lam[keep]))
+            P1 = se3.transform_points(se3.inverse(se3.se3_exp(eta) @ A), P)
+            x1 = P1[:, :2] / P1[:, 2:] + rng.normal(0, px_noise / F, (npts, 2))
+            pairs.append(EpipolarPair(x0, x1, (j, j + s)))
+    return B, pairs
+
+
+def test_joint_image_scale_finds_shared_track_errors():
+    """Image pairs whose motions carry 8x the error their points say: the motion-level
+    variance factor finds most of it and the NEES falls to about what an honest covariance
+    gives, while the point-level model alone is several times over-confident. Noise-free
+    data keep the factor at 1 and the exact solution."""
+    B, pairs = chain_scene(np.random.default_rng(7))
+    sol, _ = joint_discrete(pairs, B, START, F, planar=False, estimate_image_scale=True)
+    assert np.max(np.abs(se3.se3_log(sol.T_cam0_lrf @ se3.inverse(X_TRUE)))) < 1e-8
+    assert sol.image_variance_factor == pytest.approx(1.0)
+
+    rng = np.random.default_rng(5)
+    st, sr = 0.0005, np.radians(0.02)
+    nees: dict[bool, list[float]] = {False: [], True: []}
+    factors = []
+    for _ in range(3):
+        B, pairs = shared_error_scene(rng, c=8.0)
+        Bn = np.array([se3.se3_exp(np.r_[rng.normal(0, st, 3), rng.normal(0, sr, 3)]) @ b
+                       for b in B])
+        for on in (False, True):
+            sol, _ = joint_discrete(pairs, Bn, X_TRUE, F, planar=False, fiducial_sigma=(st, sr),
+                                    estimate_image_scale=on, covariance="model")
+            e = se3.se3_log(sol.T_cam0_lrf @ se3.inverse(X_TRUE))
+            nees[on].append(float(e @ np.linalg.solve(sol.covariance, e)))
+            if on:
+                factors.append(sol.image_variance_factor)
+                assert sol.image_redundancy > 50  # 21 pairs x 5 motion dof, less X's and steps'
+            else:
+                assert sol.image_variance_factor == 1.0
+    # The point noise absorbs a share of the shared error (100 points a pair), so the factor
+    # comes out below the simulated 9.
+    assert all(4.0 < f < 11.0 for f in factors), factors
+    m = {k: float(np.mean(v)) for k, v in nees.items()}
+    assert m[True] < 12.6, m  # chi-square(6) 95 % point
+    assert m[False] > 2.0 * m[True], m

@@ -17,7 +17,11 @@ odometry). Pipeline:
    weighed by ``fiducial_sigma_*``; the image noise of each pair is estimated from its
    residuals (``estimate_sigma``), and so is the fiducial noise (``estimate_fiducial_sigma``:
    variance-component estimation from the fiducial residuals and their redundancy, starting
-   from ``fiducial_sigma_*``, never below ``fiducial_sigma_floor_*``). Pairs further apart
+   from ``fiducial_sigma_*``, never below ``fiducial_sigma_floor_*``), and so is a variance
+   factor of the image pairs' camera motions (``estimate_image_scale``: the motion each
+   pair alone would fit against the joint solution's, over their redundancy; the tracking
+   errors of a pair share a part that its point residuals do not show, so the pairs are
+   less certain than independent points say). Pairs further apart
    see larger rotations and longer baselines, which is what pins the extrinsic down: a
    short step's rotation axis and the camera's direction of travel are poorly determined
    (the bas-relief ambiguity of short baselines). ``scheme="alternate"``: the seed's
@@ -66,6 +70,7 @@ DEFAULTS: dict[str, Any] = {
     "fiducial_sigma_m": 0.005,
     "fiducial_sigma_deg": 0.1,
     "estimate_fiducial_sigma": True,
+    "estimate_image_scale": True,
     "fiducial_sigma_floor_m": 0.0002,
     "fiducial_sigma_floor_deg": 0.005,
     "laser_motion_source": "auto",
@@ -261,6 +266,7 @@ def calibrate_motion_discrete(
     # alternation's solution (no re-solve), so the fiducial noise is reported, not estimated.
     fid_kw: dict[str, Any] = {
         "estimate_fiducial_sigma": bool(cfg["estimate_fiducial_sigma"]),
+        "estimate_image_scale": bool(cfg["estimate_image_scale"]),
         "fiducial_sigma_floor": fid_floor,
     }
     from camlidar.optim.handeye_epipolar import joint_discrete, mean_epipolar_distance
@@ -341,6 +347,10 @@ def calibrate_motion_discrete(
         diag["fiducial_sigma_used_deg"] = float(np.degrees(sol.fiducial_sigma[1]))
         if sol.fiducial_redundancy:
             diag["fiducial_redundancy"] = [float(v) for v in sol.fiducial_redundancy]
+    if scheme == "joint":
+        diag["image_variance_factor"] = float(sol.image_variance_factor)
+        if np.isfinite(sol.image_redundancy):
+            diag["image_redundancy"] = float(sol.image_redundancy)
     if reasons:
         diag["skipped_image_pairs"] = reasons
     if sol.unobservable:

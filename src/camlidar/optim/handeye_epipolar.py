@@ -109,6 +109,10 @@ class EpipolarSolution:
     # the redundancy (sum of redundancy numbers) of the translation and rotation rows.
     fiducial_sigma: tuple[float, ...] = ()
     fiducial_redundancy: tuple[float, ...] = ()
+    # Joint scheme: the variance factor of the image pairs' camera motions (1: as the
+    # point residuals say) and the redundancy of those motions it was estimated from.
+    image_variance_factor: float = 1.0
+    image_redundancy: float = float("nan")
 
 
 def _camera_motion(X: Array, B: Array) -> Array:
@@ -504,6 +508,7 @@ def joint_discrete(
     huber: float = 3.0,
     estimate_sigma: bool = True,
     estimate_fiducial_sigma: bool = False,
+    estimate_image_scale: bool = False,
     fiducial_sigma_floor: tuple[float, float] = (2e-4, np.radians(0.005)),
     fiducial_sigma_iterations: int = 8,
     fiducial_sigma_prior_dof: float = 0.0,
@@ -550,6 +555,18 @@ def joint_discrete(
     redundancy (the measurement decides its rows alone); the estimate still grows it, and
     the redundancy with it.
 
+    With ``estimate_image_scale`` the image pairs get a variance component too, at the level
+    of their camera motions: rendered and real tracks carry an error field shared by a
+    pair's points (patch deformation, aliasing), so a pair's camera motion is several times
+    less certain than its independent-looking point residuals say, and ``s_p`` cannot show
+    it. Each pair's own best motion (one Gauss-Newton step on the pair alone from the joint
+    solution, 5 degrees of freedom) is compared with the joint one: ``q_p = g_A^T H_A^+
+    g_A`` against its redundancy ``r_p = 5 - tr(H^-1 J_p^T W J_p)``, and every pair's
+    weight is divided by ``sum q / sum r`` (estimated together with the fiducial noise, the
+    two groups having different redundancy patterns; never below 1). Pairs several frames
+    apart overlap the consecutive ones, so the image motions check each other even with
+    exact fiducial motions.
+
     Args:
         pairs: correspondences (normalised coordinates) per image pair.
         B_meas: (M, 4, 4) measured fiducial motions, one per step.
@@ -563,6 +580,8 @@ def joint_discrete(
         estimate_fiducial_sigma: estimate the fiducial noise (translation and rotation
             separately) from the fiducial residuals by variance-component estimation,
             starting from ``fiducial_sigma``; see below.
+        estimate_image_scale: estimate the variance factor of the image pairs' camera
+            motions (above); 1 otherwise.
         fiducial_sigma_floor: (metres, radians) below which the estimate is not taken.
         fiducial_sigma_iterations: at most this many re-estimations (each a re-solve).
         fiducial_sigma_prior_dof: how many residuals' worth of weight the given
@@ -600,6 +619,9 @@ def joint_discrete(
     t_cols = np.array([0, 1]) if planar else np.array([0, 1, 2])
     r_cols = np.array([2]) if planar else np.array([3, 4, 5])
     base = [planar_pose(B) for B in Bm]
+    # Variance factor of the image pairs' camera motions over what their point residuals
+    # say (one element, so the closures below see its updates); 1 unless estimated.
+    img_var = [1.0]
     h = 1e-6
     root2 = np.sqrt(2.0)
 
@@ -628,7 +650,8 @@ def joint_discrete(
         for p, (f0, f1) in enumerate(spans):
             r = pair_distances(X, X_inv, chain(steps, f0, f1), p) / (sig[p] * root2)
             c += _huber_cost(r, hub)
-        return c + 0.5 * float(np.sum((b / b_sig) ** 2)) + 0.5 * float(np.sum(prior_res(X) ** 2))
+        return (c / img_var[0] + 0.5 * float(np.sum((b / b_sig) ** 2))
+                + 0.5 * float(np.sum(prior_res(X) ** 2)))
 
     def step_jacobian(j: int, b: Array) -> Array:
         """(6, nb): left perturbation of step j's motion per unit change of ``b_j``."""
@@ -644,6 +667,7 @@ def joint_discrete(
     def normal_equations(
         X: Array, Bc: Array, b: Array, sig: Array, hub: float,
         scores: list[tuple[int, Array, Array]] | None = None,
+        pair_stats: list[tuple[Array, Array, Array, Array]] | None = None,
     ) -> tuple[Array, Array]:
         """``(H, g)`` over (the X coordinates ``z`` of ``Exp(_S * Bc z) X``, the M * nb
         fiducial ones in units of b_sig).
@@ -652,7 +676,9 @@ def joint_discrete(
         perturbation of the camera motion ``A = X C X^-1`` only (6 columns); the chain rule
         takes them to ``X`` (``dA = (I - Ad_A) dX``) and to each step ``j`` of the span
         (``dA = Ad_X Ad_P dB_j`` with ``P`` the steps before ``j``). ``scores`` collects
-        each pair's gradient ``(first step, parameter indices, J^T W r)``.
+        each pair's gradient ``(first step, parameter indices, J^T W r)``; ``pair_stats``
+        each pair's ``(parameter indices, J^T W J, J_A^T W J_A, J_A^T W r)``, the last two
+        over the pair's own camera motion (see ``image_component``).
         """
         kx = Bc.shape[1]
         n = kx + M * nb
@@ -679,11 +705,16 @@ def joint_discrete(
                 Pm = Pm @ steps[j]
             J = np.hstack(blocks)
             idx = np.r_[np.arange(kx), kx + np.arange(f0 * nb, f1 * nb)]
-            w = _huber_weights(r, hub)
+            # Huber weights on the point scale, the pair's weight over its motion-level
+            # variance factor (image_component).
+            w = _huber_weights(r, hub) / img_var[0]
             H[np.ix_(idx, idx)] += J.T @ (J * w[:, None])
             g[idx] += J.T @ (w * r)
             if scores is not None:
                 scores.append((f0, idx, J.T @ (w * r)))
+            if pair_stats is not None:
+                pair_stats.append((idx, J.T @ (J * w[:, None]), J_A.T @ (J_A * w[:, None]),
+                                   J_A.T @ (w * r)))
         # Fiducial measurements: residual b / b_sig, identity Jacobian in these units.
         H[kx:, kx:] += np.eye(M * nb)
         g[kx:] += (b / b_sig).reshape(-1)
@@ -829,6 +860,31 @@ def joint_discrete(
             out[cols] = max(float(np.sqrt(var)), floor)
         return out, (red[0], red[1])
 
+    def image_component(X: Array, b: Array, sig: Array) -> tuple[float, float]:
+        """Variance factor of the image pairs at the level of their camera motions, and the
+        redundancy of those motions (see the docstring).
+
+        A pair's own best motion ``A_p`` (5 degrees of freedom: the epipolar geometry fixes
+        no length) differs from the joint solution's by ``delta = -H_A^+ g_A``; its squared
+        whitened size ``q_p = g_A^T H_A^+ g_A`` and its redundancy ``r_p = rank H_A -
+        tr(H^-1 J_p^T W J_p)`` give ``factor <- factor sum q / sum r``. The point residuals
+        cannot show this: a track error field shared by a pair's points moves the pair's
+        motion while each point still looks as noisy as any other.
+        """
+        stats: list[tuple[Array, Array, Array, Array]] = []
+        H, _ = normal_equations(X, Bc, b, sig, huber, pair_stats=stats)
+        H_inv = np.linalg.inv(H)
+        q = red = 0.0
+        for idx, JtJ, H_A, g_A in stats:
+            lam, V = np.linalg.eigh(H_A)
+            keep = lam > 1e-9 * max(float(lam[-1]), 1e-300)
+            z = V[:, keep].T @ g_A
+            q += float(np.sum(z**2 / lam[keep]))
+            red += float(np.count_nonzero(keep)) - float(np.sum(H_inv[np.ix_(idx, idx)] * JtJ))
+        if red < _MIN_REDUNDANCY:
+            return img_var[0], red
+        return max(img_var[0] * q / red, 1.0), red
+
     # Graduated robustness: a start far from the solution makes many residuals look like
     # outliers, and a tight Huber threshold would then settle on a wrong subset.
     X, b, n1 = solve(X_init, b, sig, 10.0 * huber, max_evaluations)
@@ -844,11 +900,19 @@ def joint_discrete(
         X, b, n3 = solve(X, b, sig, huber, max_evaluations)
         n_eval += n3
     redundancy = (float("nan"), float("nan"))
-    if estimate_fiducial_sigma and max_evaluations > 0:
+    img_redundancy = float("nan")
+    if (estimate_fiducial_sigma or estimate_image_scale) and max_evaluations > 0:
         for _ in range(max(int(fiducial_sigma_iterations), 0)):
-            new_sig, redundancy = fiducial_components(X, b, sig)
-            change = float(np.max(np.abs(new_sig / b_sig - 1.0)))
-            b_sig[:] = new_sig
+            change = 0.0
+            if estimate_image_scale:
+                new_var, img_redundancy = image_component(X, b, sig)
+            if estimate_fiducial_sigma:
+                new_sig, redundancy = fiducial_components(X, b, sig)
+                change = float(np.max(np.abs(new_sig / b_sig - 1.0)))
+                b_sig[:] = new_sig
+            if estimate_image_scale:
+                change = max(change, abs(float(np.sqrt(new_var / img_var[0])) - 1.0))
+                img_var[0] = new_var
             if estimate_sigma:
                 sig = estimated(X, b)
             X, b, n4 = solve(X, b, sig, huber, max_evaluations)
@@ -883,4 +947,6 @@ def joint_discrete(
         sigma_px=tuple(float(v) for v in sig),
         fiducial_sigma=(float(b_sig[t_cols[0]]), float(b_sig[r_cols[0]])),
         fiducial_redundancy=redundancy,
+        image_variance_factor=float(img_var[0]),
+        image_redundancy=img_redundancy,
     ), B
