@@ -40,7 +40,7 @@ from camlidar.costs.statistics import (
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
-from camlidar.geometry.camera import PinholeCamera
+from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 
 __all__ = [
     "EdgeCost",
@@ -98,11 +98,34 @@ class PreparedPairs:
 
 
 def _pinhole_image(cam: object, grey: F32) -> tuple[F32, F64]:
-    """Grey image as seen by a distortion-free pinhole with the same K, and that K."""
+    """Grey image as seen by a distortion-free pinhole, and that pinhole's K (3, 3).
+
+    A pinhole camera keeps its K and is undistorted in place. A fisheye camera is
+    resampled into a pinhole of the same image size whose K OpenCV chooses so that every
+    pixel of it lies inside the fisheye image (``balance = 0``): the kernels then see a
+    pinhole image with no empty border, at the cost of the fisheye's outer ring, where the
+    equidistant periphery could not be held by one pinhole anyway.
+    """
+    if isinstance(cam, FisheyeCamera):
+        K = np.asarray(cam.K, dtype=np.float64)
+        D = np.asarray(cam.dist, dtype=np.float64).reshape(4, 1)
+        size = (int(cam.width), int(cam.height))
+        K_pin = cv2.fisheye.estimateNewCameraMatrixForUndistortRectify(
+            K, D, size, np.eye(3), balance=0.0
+        )
+        K_pin = np.asarray(K_pin, dtype=np.float64)
+        map_x, map_y = cv2.fisheye.initUndistortRectifyMap(
+            K, D, np.eye(3), K_pin, size, cv2.CV_32FC1
+        )
+        grey = cv2.remap(
+            np.asarray(grey, dtype=np.float32), map_x, map_y, cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        return np.ascontiguousarray(grey, dtype=np.float32), K_pin
     if not isinstance(cam, PinholeCamera):
         raise InputFormatError(
-            f"camera {getattr(cam, 'frame', '?')}: targetless costs support pinhole cameras "
-            "(undistorted on the fly); fisheye is not supported yet"
+            f"camera {getattr(cam, 'frame', '?')}: targetless costs support pinhole and "
+            f"fisheye cameras, got {type(cam).__name__}"
         )
     K = np.asarray(cam.K, dtype=np.float64)
     if np.any(cam.dist != 0):
