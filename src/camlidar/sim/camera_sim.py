@@ -19,7 +19,7 @@ from camlidar.sim.noise import add_pixel_noise, quantize_uint8
 from camlidar.sim.raycast import RayHits, raycast
 from camlidar.sim.scene import Scene
 
-__all__ = ["pixel_hits", "pixel_rays", "render"]
+__all__ = ["pixel_hits", "pixel_rays", "render", "shaded_intensity"]
 
 Array = NDArray[np.float64]
 
@@ -73,6 +73,66 @@ def pixel_hits(scene: Scene, camera: Any, T_world_cam: ArrayLike) -> RayHits:
     return hits
 
 
+def _shade(
+    scene: Scene,
+    camera: Any,
+    T: Array,
+    gain: float,
+    offset: float,
+    light_dir_world: ArrayLike | None,
+    ambient: float,
+    k: int,
+    background: float,
+) -> tuple[Array, Array, RayHits]:
+    """(H, W) noise-free intensity of :func:`render`, its (H, W, k*k, 3) rays and their hits."""
+    for name, val in (("gain", gain), ("offset", offset), ("ambient", ambient),
+                      ("background", background)):
+        if not np.isfinite(val):
+            raise InputFormatError(f"render {name}: not finite")
+    if not 0.0 <= ambient <= 1.0:
+        raise InputFormatError(f"render ambient: must be in [0, 1], got {ambient}")
+    rays = pixel_rays(camera, k)
+    h, w = rays.shape[:2]
+    hits, _ = _cast(scene, rays, T)
+    if light_dir_world is None:
+        shade = np.ones(len(hits))
+    else:
+        l_w = np.asarray(light_dir_world, dtype=np.float64)
+        if l_w.shape != (3,) or not np.linalg.norm(l_w) > 0:
+            raise InputFormatError("render light_dir_world: expected a non-zero 3-vector")
+        l_w = l_w / np.linalg.norm(l_w)
+        n = hits.normal
+        cos = n[:, 0] * l_w[0] + n[:, 1] * l_w[1] + n[:, 2] * l_w[2]
+        shade = ambient + (1.0 - ambient) * np.maximum(cos, 0.0)
+    with np.errstate(invalid="ignore"):
+        value = np.clip(offset + gain * hits.albedo * shade, 0.0, 1.0)
+    value = np.where(hits.hit, value, float(np.clip(background, 0.0, 1.0)))
+    return value.reshape(h, w, k * k).mean(axis=2), rays, hits
+
+
+def shaded_intensity(
+    scene: Scene,
+    camera: Any,
+    T_world_cam: ArrayLike,
+    *,
+    gain: float = 1.0,
+    offset: float = 0.0,
+    light_dir_world: ArrayLike | None = None,
+    ambient: float = 0.3,
+    supersample: int = 1,
+    background: float = 0.5,
+) -> Array:
+    """(H, W) float64 grey level in [0, 1] that :func:`render` adds its noise to and quantises.
+
+    Same arguments and shading as :func:`render`; for studies that ray cast a view once and
+    draw its pixel noise many times.
+    """
+    T = se3.validate_transform(T_world_cam, "T_world_cam")
+    intensity, _, _ = _shade(scene, camera, T, gain, offset, light_dir_world, ambient,
+                             int(supersample), background)
+    return intensity
+
+
 def render(
     scene: Scene,
     camera: Any,
@@ -111,30 +171,10 @@ def render(
         metres; inf where the ray hits nothing.
     """
     T = se3.validate_transform(T_world_cam, "T_world_cam")
-    for name, val in (("gain", gain), ("offset", offset), ("ambient", ambient),
-                      ("background", background)):
-        if not np.isfinite(val):
-            raise InputFormatError(f"render {name}: not finite")
-    if not 0.0 <= ambient <= 1.0:
-        raise InputFormatError(f"render ambient: must be in [0, 1], got {ambient}")
     k = int(supersample)
-    rays = pixel_rays(camera, k)
+    intensity, rays, hits = _shade(scene, camera, T, gain, offset, light_dir_world, ambient,
+                                   k, background)
     h, w = rays.shape[:2]
-    hits, flat = _cast(scene, rays, T)
-    if light_dir_world is None:
-        shade = np.ones(len(hits))
-    else:
-        l_w = np.asarray(light_dir_world, dtype=np.float64)
-        if l_w.shape != (3,) or not np.linalg.norm(l_w) > 0:
-            raise InputFormatError("render light_dir_world: expected a non-zero 3-vector")
-        l_w = l_w / np.linalg.norm(l_w)
-        n = hits.normal
-        cos = n[:, 0] * l_w[0] + n[:, 1] * l_w[1] + n[:, 2] * l_w[2]
-        shade = ambient + (1.0 - ambient) * np.maximum(cos, 0.0)
-    with np.errstate(invalid="ignore"):
-        value = np.clip(offset + gain * hits.albedo * shade, 0.0, 1.0)
-    value = np.where(hits.hit, value, float(np.clip(background, 0.0, 1.0)))
-    intensity = value.reshape(h, w, k * k).mean(axis=2)
     intensity = add_pixel_noise(intensity, noise_sigma, rng)
     image = Image(quantize_uint8(intensity), stamp=float(stamp), frame=camera.frame)
 
@@ -148,5 +188,4 @@ def render(
         rng_c = centre_hits.range.reshape(h, w)
     with np.errstate(invalid="ignore"):
         depth = np.where(np.isfinite(rng_c), rng_c * z_cam, np.inf)
-    del flat
     return image, depth

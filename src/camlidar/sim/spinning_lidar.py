@@ -31,7 +31,7 @@ from camlidar.data.sensors import Image, PointCloud
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
-from camlidar.sim.camera_sim import pixel_rays, render
+from camlidar.sim.camera_sim import render, shaded_intensity
 from camlidar.sim.lidar_sim import SpinningLidarModel
 from camlidar.sim.noise import add_pixel_noise, quantize_uint8
 from camlidar.sim.raycast import raycast
@@ -149,6 +149,18 @@ def _nominal(rng: np.random.Generator, T_cam0_lidar: F64, init_error_cm: float,
     return se3.se3_exp(xi) @ T_cam0_lidar
 
 
+def _meta(seed: int, scene: str, n_scans: int, cameras: int, lidar: str) -> dict[str, Any]:
+    """Scenario options as ``dataset.yaml`` records them."""
+    return {
+        "scenario": "spinning-lidar",
+        "seed": int(seed),
+        "scene": scene,
+        "n_scans": int(n_scans),
+        "cameras": int(cameras),
+        "lidar": lidar,
+    }
+
+
 def _dataset(
     rig: _Rig, frames: list[ScanImageFrame], nominal: F64, meta: dict[str, Any]
 ) -> SimulatedDataset:
@@ -217,14 +229,7 @@ def simulate_spinning_lidar(
             images.append(img)
         frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}"))
     nominal = _nominal(rng, rig.T_cam0_lidar, init_error_cm, init_error_deg)
-    meta = {
-        "scenario": "spinning-lidar",
-        "seed": int(seed),
-        "scene": scene,
-        "n_scans": int(n_scans),
-        "cameras": int(cameras),
-        "lidar": lidar,
-    }
+    meta = _meta(seed, scene, n_scans, cameras, lidar)
     return _dataset(rig, frames, nominal, meta)
 
 
@@ -267,26 +272,6 @@ class SpinningLidarScene:
     def T_cam0_lidar(self) -> F64:
         """(4, 4) true extrinsic of camera 0."""
         return self.rig.T_cam0_lidar
-
-
-def _shaded_intensity(world: Scene, cam: PinholeCamera, T_world_cam: F64, light: F64,
-                      supersample: int) -> F64:
-    """(H, W) noise-free grey level in [0, 1]: ``render``'s shading before noise (gain 1,
-    offset 0, background 0.5), ``supersample`` x ``supersample`` samples averaged."""
-    rays = pixel_rays(cam, supersample)
-    h, w = rays.shape[:2]
-    d_world = se3.transform_points(
-        se3.make_transform(T_world_cam[:3, :3], np.zeros(3)), rays.reshape(-1, 3)
-    )
-    hits = raycast(world, T_world_cam[:3, 3], d_world)
-    l_w = light / np.linalg.norm(light)
-    n = hits.normal
-    cos = n[:, 0] * l_w[0] + n[:, 1] * l_w[1] + n[:, 2] * l_w[2]
-    shade = _AMBIENT + (1.0 - _AMBIENT) * np.maximum(cos, 0.0)
-    with np.errstate(invalid="ignore"):
-        value = np.clip(hits.albedo * shade, 0.0, 1.0)
-    value = np.where(hits.hit, value, 0.5)
-    return np.asarray(value.reshape(h, w, -1).mean(axis=2))
 
 
 def spinning_lidar_scene(
@@ -339,19 +324,12 @@ def spinning_lidar_scene(
         per_cam = []
         for c, cam in enumerate(rig.cams):
             T_world_cam = T_world_lidar @ rig.T_lidar_cam0 @ se3.inverse(rig.T_cam_rig[c])
-            per_cam.append(_shaded_intensity(rig.world, cam, T_world_cam, light,
-                                             int(supersample)))
+            per_cam.append(shaded_intensity(rig.world, cam, T_world_cam, light_dir_world=light,
+                                            ambient=_AMBIENT, supersample=int(supersample)))
             if image_noise > 0:  # render's pixel-noise draw
                 rng.normal(0.0, float(image_noise), size=(cam.height, cam.width))
         intensity.append(per_cam)
-    meta = {
-        "scenario": "spinning-lidar",
-        "seed": int(seed),
-        "scene": scene,
-        "n_scans": int(n_scans),
-        "cameras": int(cameras),
-        "lidar": lidar,
-    }
+    meta = _meta(seed, scene, n_scans, cameras, lidar)
     return SpinningLidarScene(rig, beams, ranges, refls, intensity, float(reflectivity_noise),
                               float(image_noise), float(init_error_cm), float(init_error_deg),
                               meta)
