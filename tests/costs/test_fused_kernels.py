@@ -86,9 +86,12 @@ def test_statistic_kernel_matches_numpy(statistic: str) -> None:
         ((np.ones(1), np.ones(1)), batch),
     ):
         out = np.empty(4)
-        pk.statistic_kernel(batch, *weights, pk.STATISTIC_CODES[statistic], out)
+        mass = np.full(4, np.nan)
+        pk.statistic_kernel(batch, *weights, pk.STATISTIC_CODES[statistic], out, mass)
         ref = score(smoothed, statistic)
         assert np.all(np.abs(out - ref) <= 1e-12 * np.maximum(1.0, np.abs(ref)))
+        # The raw totals (integer counts here, so exact in any order).
+        assert np.array_equal(mass, batch.sum(axis=(1, 2)))
         assert out[2] == 0.0 and ref[2] == 0.0  # an empty histogram
     # A vanishing bandwidth is no smoothing, as in smooth_histogram.
     assert np.array_equal(gaussian_kernel_weights(1e-4), np.ones(1))

@@ -356,6 +356,7 @@ def _pdf_kernel(
     wy: NDArray[np.float64],  # (2 ry + 1,) Gaussian weights along grey, [1.0] = none
     buf: NDArray[np.float64],  # (M, nx * ny + nx + ny) out: joint pdf, then its marginals
     tmp: NDArray[np.float64],  # (nx, ny) scratch
+    mass: NDArray[np.float64],  # (M,) out: total of each raw histogram (its votes)
 ) -> None:
     """Smoothed (mass kept, zeros outside) and normalised pdfs of the histograms."""
     M, nx, ny = hist.shape
@@ -365,6 +366,7 @@ def _pdf_kernel(
     for m in range(M):
         h = hist[m]
         b = buf[m]
+        mass[m] = _sum(h.reshape(nxy), 0, nxy)
         # Along reflectivity (rows) into tmp, then along grey into b. Every inner loop runs
         # over contiguous, independent cells of slices indexed from 0 (no serial
         # dependency, no negative-index handling), so it vectorises.
@@ -476,8 +478,13 @@ def statistic_kernel(
     wy: NDArray[np.float64],
     code: int,
     out: NDArray[np.float64],
+    mass: NDArray[np.float64] | None = None,
 ) -> None:
     """Smooth each (M, nx, ny) histogram (mass kept) and score it into ``out`` (M,).
+
+    ``mass`` (M,), when given, receives each raw histogram's total (its number of votes),
+    summed while the histogram is in cache (a separate numpy sum of the freshly written
+    histograms cost about 3 % of a full evaluation at 10^5 points).
 
     ``wx``, ``wy``: the Gaussian weights along reflectivity and grey ([1.0] = none);
     ``code``: :data:`STATISTIC_CODES` (MI, chi-square, 1 - NID). The same definitions as
@@ -487,7 +494,7 @@ def statistic_kernel(
     """
     M, nx, ny = hist.shape
     buf = np.empty((M, nx * ny + nx + ny))
-    _pdf_kernel(hist, wx, wy, buf, np.empty((nx, ny)))
+    _pdf_kernel(hist, wx, wy, buf, np.empty((nx, ny)), np.empty(M) if mass is None else mass)
     if code == 1:
         logs = buf
     else:

@@ -506,12 +506,13 @@ class HistogramCost:
                 else:
                     self._weights = (np.ones(1), np.ones(1))
             s = np.empty(hist.shape[0])
+            n = np.empty(hist.shape[0])
             pk.statistic_kernel(
-                hist, *self._weights, pk.STATISTIC_CODES[self.statistic], s
+                hist, *self._weights, pk.STATISTIC_CODES[self.statistic], s, n
             )
         else:
             s = score(self.smoothed(hist), self.statistic)
-        n = hist.sum(axis=(1, 2))
+            n = hist.sum(axis=(1, 2))
         return np.where(n >= 10, s, -np.inf)
 
     def point_votes(
