@@ -104,6 +104,11 @@ VARIANTS: list[tuple[str, str, dict[str, Any]]] = [
     ("nid own+edge, 4 edge starts", "nid", {"coarse_restarts": 2}),
     ("chi2 own+edge, 4 edge starts", "chi2", {"coarse_restarts": 2}),
     ("mi own+edge, 4 edge starts", "mi", {"coarse_restarts": 2}),
+    # 25-: the raw reflectivity against the image's local contrast (the default before the
+    # reflectivity's own local contrast, option reflectivity_contrast)
+    ("mi raw reflectivity", "mi", {"reflectivity_contrast": False}),
+    ("nid raw reflectivity", "nid", {"reflectivity_contrast": False}),
+    ("chi2 raw reflectivity", "chi2", {"reflectivity_contrast": False}),
 ]
 
 

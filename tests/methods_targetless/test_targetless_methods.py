@@ -160,10 +160,11 @@ def test_no_depth_edges_skips_the_edge_start_and_says_so(garage, monkeypatch) ->
 
 def test_final_search_climbs_past_where_the_ascent_stops() -> None:
     # A 10-scan street: the ascent's 1 cm / 0.1 deg differences stop on the ridge of the
-    # coupled translation-down / pitch direction, below the truth's score, 0.03-0.04 deg off
-    # in pitch; the final sub-unit compass search climbs to the peak near the truth.
+    # coupled translation-down / pitch direction, below the truth's score, 0.02 deg off in
+    # pitch; the final sub-unit compass search climbs past the truth's score, to within
+    # 0.01 deg / 1 mm of it.
     from camlidar.costs.scan_image_cost import prepare_pairs
-    from camlidar.methods.targetless import make_cost
+    from camlidar.methods.targetless import make_cost, reflectivity_contrast_observations
     from camlidar.sim.spinning_lidar import draw_spinning_lidar, spinning_lidar_scene
 
     scene = spinning_lidar_scene(10000, scene="street", n_scans=10, width=414, height=125)
@@ -174,10 +175,11 @@ def test_final_search_climbs_past_where_the_ascent_stops() -> None:
         m.calibrate(obs, resolve_config(m, {"final_step": 2.0}), None)
     res = m.calibrate(obs, resolve_config(m, {}), None)
     stopped = m.calibrate(obs, resolve_config(m, {"final_step": 0.0}), None)
-    cost = make_cost("mi", prepare_pairs(obs, obs.nominal), m.defaults, 0.0)
+    pairs = prepare_pairs(reflectivity_contrast_observations(obs, m.defaults), obs.nominal)
+    cost = make_cost("mi", pairs, m.defaults, 0.0)
     scores = cost(np.stack([res.primary.T, stopped.primary.T, T_true]))
     assert scores[0] > scores[2] > scores[1], scores
     e = se3.se3_log(res.primary.T @ se3.inverse(T_true))
     e0 = se3.se3_log(stopped.primary.T @ se3.inverse(T_true))
-    assert abs(np.degrees(e[3])) < 0.025 < abs(np.degrees(e0[3])), (e, e0)
-    assert abs(e[1]) < 0.004 < abs(e0[1]), (e, e0)
+    assert abs(np.degrees(e[3])) < 0.012 < abs(np.degrees(e0[3])), (e, e0)
+    assert abs(e[1]) < 0.001 < abs(e0[1]), (e, e0)
