@@ -19,7 +19,8 @@
 (g) The Cramér-Rao bound of the same joint problem on the scenarios' true motions with
     idealised image points: what the fiducial noise alone leaves of the lever arm.
 (h) One scene fixed, only the fiducial noise redrawn: the reported covariance against the
-    spread of the estimates, and the offset the image tracks add.
+    spread of the estimates (with the range of eigenvalues an exact covariance gives at
+    that many draws, ``honest_95``), and the offset the image tracks add.
 
     python benches/motion.py [--quick] [--sections abcdefgh] [--fiducial-noise-mm 0.5,1,2]
 """
@@ -294,6 +295,9 @@ def bench_discrete_trials(
                      "pairs": r.diagnostics["n_pairs"],
                      "image_variance_factor": r.diagnostics.get("image_variance_factor",
                                                                 1.0),
+                     # What the variance-component estimate made of the fiducial noise.
+                     "fiducial_sigma_used_mm": 1000 * float(
+                         r.diagnostics.get("fiducial_sigma_used_m", float("nan"))),
                      "rot_err_deg": e.rotation_deg, "trans_err_mm": e.translation_m * 1000,
                      "nees": e.nees, "time_s": dt,
                      "err_xyz_mm": " ".join(f"{v:.1f}" for v in err_xyz),
@@ -374,9 +378,25 @@ def bench_discrete_crlb(
     return rows
 
 
+def _honest_eigen_range(draws: int, trials: int = 4000) -> str:
+    """``"lo-hi"``: the 2.5 % point of the smallest and the 97.5 % point of the largest
+    eigenvalue of the sample covariance of ``draws`` standard normal 6-vectors.
+
+    Section (h)'s eigenvalues of spread / reported scatter this widely even when the
+    reported covariance is exact (8 draws: 0.00-4.3), so a range is only evidence against
+    the covariance when it leaves this one. Fixed seed: the same bits every run.
+    """
+    if draws < 2:
+        return ""
+    rng = np.random.default_rng(0)
+    ev = np.array([np.linalg.eigvalsh(np.cov(rng.standard_normal((draws, 6)).T))
+                   for _ in range(trials)])
+    return f"{np.quantile(ev[:, 0], 0.025):.2f}-{np.quantile(ev[:, -1], 0.975):.2f}"
+
+
 def bench_discrete_fixed_scene(
     steps: int, seed: int, draws: int, noise_mm: float, image_scale: bool,
-    estimate_fiducial: bool = False,
+    estimate_fiducial: bool = False, draw_seed: int = 1234,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Scene and images fixed, only the fiducial noise redrawn: does the covariance match?
 
@@ -384,7 +404,8 @@ def bench_discrete_fixed_scene(
     (the method's defaults, ``estimate_image_scale`` as given) runs on ``draws`` fiducial
     draws (truth + ``noise_mm`` / 0.05 deg per step, the method told that noise). The spread
     of the estimates about their mean is the fiducial noise's part of the error; their mean
-    is what the images (tracking errors) add.
+    is what the images (tracking errors) add. ``draw_seed`` seeds the fiducial draws (another
+    value gives an independent set on the same scene).
     """
     from camlidar.methods import motion_discrete as md
     from camlidar.optim.handeye_epipolar import joint_discrete
@@ -400,7 +421,7 @@ def bench_discrete_fixed_scene(
     focal = float(ds.observations.camera.K[0, 0])
     st, sr = noise_mm / 1000, float(np.radians(0.05))
     X0 = se3.se3_exp([0.01, -0.01, 0.01, 0.01, -0.01, 0.005]) @ X
-    rng = np.random.default_rng(1234)
+    rng = np.random.default_rng(draw_seed)
     rows, errs, covs = [], [], []
     for d in range(draws):
         Bm = np.array([perturb_pose(B, st, sr, rng) for B in setup.B0])
@@ -420,7 +441,8 @@ def bench_discrete_fixed_scene(
     Li = np.linalg.inv(L)
     about = [float((e - mu) @ np.linalg.solve(c, e - mu)) for e, c in zip(errs, covs, strict=True)]
     summary = {
-        "poses": steps, "seed": seed, "draws": draws, "fiducial_noise_mm": noise_mm,
+        "poses": steps, "seed": seed, "draws": draws, "draw_seed": draw_seed,
+        "fiducial_noise_mm": noise_mm,
         "image_scale": image_scale, "fiducial_sigma_estimated": estimate_fiducial,
         "mean_err_rho_mm": " ".join(f"{v:.1f}" for v in 1000 * mu[:3]),
         "spread_rho_mm": " ".join(f"{v:.1f}" for v in 1000 * np.sqrt(np.diag(S)[:3])),
@@ -431,6 +453,10 @@ def bench_discrete_fixed_scene(
         # the covariance describes what the fiducial noise does.
         "spread_over_reported": " ".join(f"{v:.2f}"
                                          for v in np.linalg.eigvalsh(Li @ S @ Li.T)),
+        # What an honest covariance gives with this few draws: the 95 % range of the
+        # smallest and largest eigenvalue, and the mean of the NEES about the mean.
+        "honest_95": _honest_eigen_range(draws),
+        "nees_about_mean_honest": 6.0 * (draws - 1) / draws,
         "trans_err_mm_median": float(np.median([r["trans_err_mm"] for r in rows])),
     }
     return rows, summary
@@ -473,6 +499,8 @@ def main() -> int:
                          "mm (default: the simulated one)")
     ap.add_argument("--draws", type=int, default=0,
                     help="section (h): fiducial-noise draws (default 30, 5 with --quick)")
+    ap.add_argument("--draw-seed", type=int, default=1234,
+                    help="section (h): seed of the fiducial-noise draws (default 1234)")
     ap.add_argument("--pair-steps", default="1,2,3",
                     help="section (g): comma-separated frames apart of the image pairs")
     ap.add_argument("--fixed-fiducial-sigma", action="store_true",
@@ -550,7 +578,7 @@ def main() -> int:
                     out["discrete_trials_summary"].append(summary)
                     _table(rows, ["poses", "fiducial_noise_mm", "told_mm", "estimated", "seed",
                                   "pairs",
-                                  "image_variance_factor",
+                                  "image_variance_factor", "fiducial_sigma_used_mm",
                                   "rot_err_deg", "trans_err_mm", "nees", "err_xyz_mm",
                                   "sigma_xyz_mm", "time_s"])
             _table(out["discrete_trials_summary"], list(out["discrete_trials_summary"][0]))
@@ -587,7 +615,8 @@ def main() -> int:
                           f"fiducial noise {mm:g} mm / 0.05 deg per step")
                     rows, summary = bench_discrete_fixed_scene(
                         n_poses, seed, draws, mm, image_scale=not args.no_image_scale,
-                        estimate_fiducial=not args.fixed_fiducial_sigma)
+                        estimate_fiducial=not args.fixed_fiducial_sigma,
+                        draw_seed=args.draw_seed)
                     out["fixed_scene"] += rows
                     out["fixed_scene_summary"].append(summary)
                     _table([summary], list(summary))
@@ -608,6 +637,10 @@ def main() -> int:
         part += "_pairs" + args.pair_steps.replace(",", "-")
     if "g" in run or "h" in run:
         part += "_noise" + args.fiducial_noise_mm.replace(",", "-")
+    if "h" in run:
+        part += f"_draws{args.draws or (5 if args.quick else 30)}"
+        if args.draw_seed != 1234:
+            part += f"_drawseed{args.draw_seed}"
     path = OUT / (f"motion{part}_quick.json" if args.quick else f"motion{part}.json")
     path.write_text(json.dumps(out, indent=1))
     print(f"wrote {path}")

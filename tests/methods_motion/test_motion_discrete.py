@@ -187,6 +187,31 @@ def test_joint_covariance_consistent_over_trials():
     assert 3.7 < float(np.mean(nees)) < 9.1
 
 
+def test_joint_fixed_sigma_px_misstated_keeps_fiducial_share():
+    """``estimate_sigma=False`` with ``sigma_px`` told 2.4x too large or 2x too small (the
+    distance noise is 0.42 px): the pairs' common scale is estimated and the NEES stays
+    about 6. Scaling the whole covariance by the images' residual factor (the earlier
+    model) also scaled the fiducial share: NEES 20 and 1.7 on these draws (5.4 and 5.5 now)."""
+    st, sr = 0.003, np.radians(0.1)
+    for told in (1.0, 0.2):
+        rng = np.random.default_rng(8)
+        nees = []
+        for _ in range(8):
+            B, pairs = chain_scene(rng, n_steps=6, spans=(1, 2), npts=40, px_noise=0.3)
+            Bn = np.array([se3.se3_exp(np.r_[rng.normal(0, st, 3), rng.normal(0, sr, 3)]) @ b
+                           for b in B])
+            sol, _ = joint_discrete(pairs, Bn, START, F, planar=False, sigma_px=told,
+                                    fiducial_sigma=(st, sr), estimate_sigma=False,
+                                    covariance="model")
+            e = se3.se3_log(sol.T_cam0_lrf @ se3.inverse(X_TRUE))
+            nees.append(float(e @ np.linalg.solve(sol.covariance, e)))
+            # One factor for all pairs: the distance noise found, 0.42 px.
+            assert np.ptp(sol.sigma_px) < 1e-12
+            assert 0.3 < sol.sigma_px[0] < 0.55
+        # 99 % interval of the mean of 8 chi-square(6): [3.3, 9.5].
+        assert 3.3 < float(np.mean(nees)) < 9.5, (told, nees)
+
+
 def test_rotation_prediction_removes_roll_bias():
     """A camera rolling 8 deg: tracking with the predicted rotation is exact to a few
     hundredths of a pixel, and the points come back in the second image's pixels."""

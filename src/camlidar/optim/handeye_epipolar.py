@@ -536,7 +536,10 @@ def joint_discrete(
     from its residuals at the solution (median absolute value) rather than assumed, the fit
     is repeated with those weights, and ``X``'s covariance is the Schur complement of the
     full information (fiducial motions marginalised) without a further global scale, which
-    would wrongly rescale the fiducial measurements' share too.
+    would wrongly rescale the fiducial measurements' share too. Without it the pairs keep
+    the relative weights ``sigma_px`` gives them, and one factor of all of them (the
+    variance factor of the image distances after a first fit) is estimated and the fit
+    repeated; the fiducial rows keep their weights.
 
     With ``estimate_fiducial_sigma`` the fiducial noise is estimated the same way, since a
     wrong ``fiducial_sigma`` makes the covariance wrong in the directions the fiducial
@@ -572,8 +575,9 @@ def joint_discrete(
         B_meas: (M, 4, 4) measured fiducial motions, one per step.
         X_init: (4, 4) starting ``T_cam0_lrf`` (unobservable directions are held there).
         planar: fiducial motions are (x, y, yaw) only.
-        sigma_px: distance noise per correspondence (pixels): the weight of every pair, or
-            the start of the estimate with ``estimate_sigma``.
+        sigma_px: distance noise per correspondence (pixels): the start of the estimate
+            with ``estimate_sigma``, else the relative weight of every pair (their common
+            scale is estimated).
         fiducial_sigma: (metres, radians) per step and axis.
         huber: Huber threshold in standard deviations of the distance.
         estimate_sigma: estimate each pair's distance noise from its residuals.
@@ -838,6 +842,13 @@ def joint_discrete(
         # The floor keeps noise-free data from weighting the images infinitely.
         return np.array([_robust_sigma(d, 1e-4) for d in distances(X, b)])
 
+    def rescaled(X: Array, b: Array, sig: Array) -> Array:
+        """``sig`` (P,) times one factor: the root of the image distances' sum of squares
+        at ``(X, b)`` over their degrees of freedom (floored like ``estimated``)."""
+        d = np.concatenate([dp / (sig[p] * root2) for p, dp in enumerate(distances(X, b))])
+        dof = max(d.size / 2.0 - kx - M * nb, 1.0)
+        return np.asarray(np.maximum(sig * np.sqrt(float(np.sum(d**2)) / dof), 1e-4))
+
     def fiducial_components(X: Array, b: Array, sig: Array) -> tuple[Array, tuple[float, float]]:
         """Variance-component estimate of ``b_sig`` (nb,) at ``(X, b)`` and the redundancy
         of the translation and rotation rows (see the docstring)."""
@@ -893,6 +904,15 @@ def joint_discrete(
         sig = estimated(X, b)
     X, b, n2 = solve(X, b, sig, huber, max_evaluations)
     n_eval += n2
+    if not estimate_sigma:
+        # The pairs keep the relative weights sigma_px gives them; their common scale is
+        # the variance factor of the image distances, applied to the images' weights and
+        # the fit repeated. Scaling the whole covariance by it instead (as before) also
+        # scaled the fiducial rows, measurements of known noise: a sigma_px told 2.4x too
+        # large left the NEES at 20, one told 2x too small at 1.5.
+        sig = rescaled(X, b, sig)
+        X, b, n3 = solve(X, b, sig, huber, max_evaluations)
+        n_eval += n3
     if estimate_sigma:
         # Once more with the noise of the final residuals: the first estimate was taken
         # with the wide Huber threshold, before the outliers lost their pull.
@@ -926,15 +946,8 @@ def joint_discrete(
     info_cov = info
     if covariance == "sandwich":
         info_cov = sandwich_information(X, b, sig)
-    scale = 1.0
-    if not estimate_sigma:
-        # The residual scale of the fixed-sigma fit, from the image distances only (the
-        # fiducial rows are measurements of known noise).
-        d = np.concatenate([dp / (sig[p] * root2) for p, dp in enumerate(distances(X, b))])
-        dof = max(d.size / 2.0 - kx - M * nb, 1.0)
-        scale = max(float(np.sum(d**2)) / dof, 1e-12)
     cov, unobs, weak = _uncertainty(X, N, eig_null, info_cov, lambda: np.zeros(0),
-                                    kx + M * nb, weak_sigma, scale=scale)
+                                    kx + M * nb, weak_sigma, scale=1.0)
     B = np.array([motion(j, b[j]) for j in range(M)])
     mean_d = float(np.mean(np.abs(np.concatenate(distances(X, b)))))
     return EpipolarSolution(
