@@ -7,13 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
+from camlidar.costs.reflectivity_contrast import reflectivity_contrast
 from camlidar.costs.scan_image_cost import prepare_pairs
 from camlidar.errors import InputFormatError
 from camlidar.methods.registry import get_method, resolve_config
 from camlidar.methods.targetless import (
     default_config,
     make_cost,
-    reflectivity_contrast,
     reflectivity_contrast_observations,
 )
 from camlidar.optim.pose_search import PoseChart
