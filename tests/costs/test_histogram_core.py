@@ -264,3 +264,28 @@ def test_pair_transforms_compose_camera_and_candidate() -> None:
         for k, c in enumerate((1, 0, 1)):
             want = (T_cam_rig[c] @ cands[m])[:3].astype(np.float32)
             assert np.array_equal(got[m, k], want)
+
+
+def test_with_intensity_swaps_the_reflectivity_of_the_same_points() -> None:
+    # Two frames, part of each cloud outside the view: the swapped reflectivity belongs to
+    # the kept points, and a second preparation of the other observations gives the same.
+    import dataclasses
+
+    from camlidar.errors import InputFormatError
+
+    obs, T = _plane_obs()
+    fr = obs.frames[0]
+    far = se3.transform_points(se3.inverse(T), np.array([[50.0, 0.0, 6.0], [0.0, 0.0, -6.0]]))
+    cloud = PointCloud(np.r_[far, fr.cloud.xyz], np.r_[0.1, 0.2, fr.cloud.intensity])
+    two = dataclasses.replace(obs, frames=(fr, dataclasses.replace(fr, cloud=cloud)))
+    pairs = prepare_pairs(two, T)
+    assert pairs.source is not None and pairs.P.shape[0] < 2 * 6000 + 2
+    flipped = [dataclasses.replace(f.cloud, intensity=1.0 - f.cloud.intensity) for f in two.frames]
+    other = dataclasses.replace(two, frames=tuple(
+        dataclasses.replace(f, cloud=c) for f, c in zip(two.frames, flipped, strict=True)))
+    swapped = pairs.with_intensity(other)
+    assert np.array_equal(swapped.intensity, prepare_pairs(other, T).intensity)
+    assert np.array_equal(swapped.intensity, 1.0 - pairs.intensity)
+    assert swapped.P is pairs.P
+    with pytest.raises(InputFormatError):
+        pairs.with_intensity(obs)  # one frame: fewer points than the pairs

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TypeVar
 
 import cv2
@@ -71,6 +71,9 @@ class PreparedPairs:
         intr: (n_pairs, 4) float32 fx, fy, cx, cy.
         grey: list of (H, W) float32 grey images in [0, 1], one per pair.
         T_cam_rig: (n_cameras, 4, 4).
+        labels: (n_pairs,) frame label and camera frame of each pair.
+        source: (N,) index of each point in the frames' clouds laid end to end (frame 0's
+            points first), or None: what :meth:`with_intensity` reads another reflectivity by.
     """
 
     P: F32
@@ -82,6 +85,24 @@ class PreparedPairs:
     grey: list[F32]
     T_cam_rig: F64
     labels: list[str]
+    source: NDArray[np.int64] | None = None
+
+    def with_intensity(self, obs: ScanImageObservations) -> PreparedPairs:
+        """The same pairs with the reflectivity of ``obs``'s clouds (same frames and points,
+        e.g. another feature of the same returns; NaN where a cloud has none)."""
+        if self.source is None:
+            raise InputFormatError("these pairs do not record their points' source")
+        clouds = [fr.cloud for fr in obs.frames]
+        n = sum(c.xyz.shape[0] for c in clouds)
+        if self.source.size and int(self.source.max()) >= n:
+            raise InputFormatError(
+                "with_intensity: the observations have fewer points than the pairs"
+            )
+        inten = np.concatenate([
+            np.asarray(c.intensity, dtype=np.float64) if c.intensity is not None
+            else np.full(c.xyz.shape[0], np.nan) for c in clouds
+        ])
+        return replace(self, intensity=inten[self.source])
 
     @property
     def n_pairs(self) -> int:
@@ -247,6 +268,7 @@ def prepare_pairs(
     """
     T_ref = se3.validate_transform(T_rig_lidar_ref, "initial T_rig_lidar", tol=1e-5)
     Ps, Is, Ws, starts, cams, intr, greys, labels = [], [], [], [0], [], [], [], []
+    srcs, base = [], 0
     tan_m = math.tan(math.radians(fov_margin_deg))
     for fr in obs.frames:
         xyz = fr.cloud.xyz
@@ -268,11 +290,13 @@ def prepare_pairs(
             Ps.append(xyz[keep].astype(np.float32))
             Is.append(inten[keep] if inten is not None else np.full(int(keep.sum()), np.nan))
             Ws.append(wts[keep])
+            srcs.append(base + np.flatnonzero(keep))
             starts.append(starts[-1] + int(keep.sum()))
             cams.append(c)
             intr.append([fx, fy, cx, cy])
             greys.append(grey)
             labels.append(f"{fr.label} {cam.frame}".strip())
+        base += xyz.shape[0]
     if starts[-1] == 0:
         raise InsufficientDataError(
             "no lidar point falls in or near any camera image at the initial extrinsic: "
@@ -288,6 +312,7 @@ def prepare_pairs(
         grey=greys,
         T_cam_rig=np.stack([np.asarray(T) for T in obs.T_cam_rig]),
         labels=labels,
+        source=np.concatenate(srcs).astype(np.int64),
     )
 
 

@@ -356,13 +356,9 @@ def calibrate_scan_image(
     # The global stage's coarse searches keep the raw reflectivity: its region-scale
     # dependence on the image widens the basin (KITTI drive 0005: one start of ten reaches
     # the right basin only so), while the candidates are scored, polished and refined on
-    # the reflectivity's local contrast, whose peak is the unbiased one.
-    coarse_pairs = pairs if obs_c is obs else prepare_pairs(
-        obs,
-        T_start,
-        fov_margin_deg=float(config["fov_margin_deg"]),
-        vertical_edges=bool(config["vertical_edges"]),
-    )
+    # the reflectivity's local contrast, whose peak is the unbiased one. Same points and
+    # images, so only the reflectivity is swapped.
+    coarse_pairs = pairs if obs_c is obs else pairs.with_intensity(obs)
     if statistic != "edge":
         inten = pairs.intensity[np.isfinite(pairs.intensity)]
         if inten.size and float(np.ptp(inten)) == 0.0:
