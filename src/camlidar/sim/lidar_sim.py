@@ -284,7 +284,7 @@ class SpinningLidarModel:
         d_world = se3.transform_points(se3.make_transform(T[:3, :3], np.zeros(3)), d_l)
         r, refl, _ = _beam_returns(scene, T[:3, 3], d_world, self.max_range, self.min_range,
                                    self.range_sigma, rng)
-        return self._cloud(d_l, r, refl, ring, az, float(stamp), rng)
+        return self.returns_cloud(d_l, r, refl, ring, az, float(stamp), rng)
 
     def scan_moving(
         self, scene: Scene, trajectory: Trajectory, T_body_lidar: ArrayLike,
@@ -306,15 +306,25 @@ class SpinningLidarModel:
         o_w = np.ascontiguousarray(T_wl[az, :3, 3])
         r, refl, _ = _beam_returns(scene, o_w, d_w, self.max_range, self.min_range,
                                    self.range_sigma, rng)
-        return self._cloud(d_l, r, refl, ring, az, float(stamp), rng)
+        return self.returns_cloud(d_l, r, refl, ring, az, float(stamp), rng)
 
-    def _cloud(
+    def returns_cloud(
         self, d_l: Array, r: Array, refl: Array, ring: NDArray[np.int64],
         az: NDArray[np.int64], stamp: float, rng: np.random.Generator,
+        reflectivity_sigma: float | None = None,
     ) -> PointCloud:
+        """The point cloud of one sweep's beams from their (noisy) ranges.
+
+        ``d_l`` (B, 3) unit beam directions in the sensor frame, ``r`` (B,) ranges (NaN: no
+        valid return), ``refl`` (B,) physical reflectivity, ``ring``, ``az`` (B,) laser and
+        azimuth index of each beam. Applies the reflectivity response and its noise (std
+        ``reflectivity_sigma``, default the model's; clipped to [0, 1]) and keeps the valid
+        returns with their firing times ``stamp + revolution_s * az / n_azimuth``.
+        """
+        sigma = self.reflectivity_sigma if reflectivity_sigma is None else reflectivity_sigma
         inten = self.response(refl)
-        if self.reflectivity_sigma > 0:
-            inten = inten + rng.normal(0.0, self.reflectivity_sigma, inten.shape)
+        if sigma > 0:
+            inten = inten + rng.normal(0.0, sigma, inten.shape)
         inten = np.clip(inten, 0.0, 1.0)
         ok = np.isfinite(r)
         times = stamp + self.revolution_s * az / self.n_azimuth

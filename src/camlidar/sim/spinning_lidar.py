@@ -27,13 +27,13 @@ from numpy.typing import NDArray
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
-from camlidar.data.sensors import Image, PointCloud
+from camlidar.data.sensors import Image
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.sim.camera_sim import render, shaded_intensity
 from camlidar.sim.lidar_sim import SpinningLidarModel
-from camlidar.sim.noise import add_pixel_noise, quantize_uint8
+from camlidar.sim.noise import add_pixel_noise, add_range_noise, quantize_uint8
 from camlidar.sim.raycast import raycast
 from camlidar.sim.registry import Option, Scenario, SimulatedDataset, register_scenario
 from camlidar.sim.scene import Scene, room_scene, street_scene
@@ -80,6 +80,10 @@ class _Rig:
     T_cam_rig: list[F64]
     world: Scene
     z_lidar: float
+
+    def T_world_cam(self, T_world_lidar: F64, c: int) -> F64:
+        """(4, 4) pose of camera ``c`` when the lidar is at ``T_world_lidar``."""
+        return np.asarray(T_world_lidar @ self.T_lidar_cam0 @ se3.inverse(self.T_cam_rig[c]))
 
 
 def _check_options(scene: str, lidar: str, n_scans: int, cameras: int) -> None:
@@ -214,7 +218,7 @@ def simulate_spinning_lidar(
         light = np.r_[rng.normal(0, 0.5, 2), 1.0]
         images = []
         for c, cam in enumerate(rig.cams):
-            T_world_cam = T_world_lidar @ rig.T_lidar_cam0 @ se3.inverse(rig.T_cam_rig[c])
+            T_world_cam = rig.T_world_cam(T_world_lidar, c)
             img, _ = render(
                 rig.world,
                 cam,
@@ -323,7 +327,7 @@ def spinning_lidar_scene(
         light = np.r_[rng.normal(0, 0.5, 2), 1.0]
         per_cam = []
         for c, cam in enumerate(rig.cams):
-            T_world_cam = T_world_lidar @ rig.T_lidar_cam0 @ se3.inverse(rig.T_cam_rig[c])
+            T_world_cam = rig.T_world_cam(T_world_lidar, c)
             per_cam.append(shaded_intensity(rig.world, cam, T_world_cam, light_dir_world=light,
                                             ambient=_AMBIENT, supersample=int(supersample)))
             if image_noise > 0:  # render's pixel-noise draw
@@ -358,18 +362,11 @@ def draw_spinning_lidar(
     out = []
     for k in idx:
         b = scene.beams[k]
-        r = scene.ranges[k]
-        if model.range_sigma > 0:
-            r = r + rng.normal(0.0, model.range_sigma, size=r.shape)
-        inten = model.response(scene.reflectivity[k])
-        if scene.reflectivity_noise > 0:
-            inten = inten + rng.normal(0.0, scene.reflectivity_noise, size=inten.shape)
-        inten = np.clip(inten, 0.0, 1.0)
-        ok = (r >= model.min_range) & (r <= model.max_range)
-        bk = b[ok]
-        times = 0.1 * k + model.revolution_s * az[bk] / model.n_azimuth
-        cloud = PointCloud(d_l[bk] * r[ok, None], inten[ok], ring[bk], times, 0.1 * k,
-                           model.frame)
+        r = add_range_noise(scene.ranges[k], model.range_sigma, rng)
+        r = np.where((r >= model.min_range) & (r <= model.max_range), r, np.nan)
+        # The beams that hit, through the model's own cloud assembly (response, noise, times).
+        cloud = model.returns_cloud(d_l[b], r, scene.reflectivity[k], ring[b], az[b], 0.1 * k,
+                                    rng, reflectivity_sigma=scene.reflectivity_noise)
         images = tuple(
             Image(quantize_uint8(add_pixel_noise(img, scene.image_noise, rng)),
                   stamp=0.1 * k, frame=cam.frame)
