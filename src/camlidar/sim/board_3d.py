@@ -224,8 +224,6 @@ def simulate_board_3d(
     wall_distance: float = 12.0,
 ) -> SimulatedDataset:
     """Simulate ``n_views`` board views by the car's camera 0 and lidar; see the module doc."""
-    if lidar not in ("hdl64e", "vlp16"):
-        raise InputFormatError(f"lidar: 'hdl64e' or 'vlp16', got {lidar!r}")
     if not 1 <= n_views <= 200:
         raise InputFormatError(f"n_views: expected 1..200, got {n_views}")
     for name, v in (("range_noise", range_noise), ("image_noise", image_noise),
@@ -242,12 +240,7 @@ def simulate_board_3d(
     # The rig's truth comes first from the seed, as in spinning-lidar: same seed, same mount.
     T_lidar_cam0 = kitti_mount(rng)
     T_cam0_lidar = se3.inverse(T_lidar_cam0)
-    model_kw: dict[str, Any] = {"range_sigma": float(range_noise)}
-    model = (
-        SpinningLidarModel.hdl64e(**model_kw)
-        if lidar == "hdl64e"
-        else SpinningLidarModel.vlp16(**model_kw)
-    )
+    model = SpinningLidarModel.named(lidar, range_sigma=float(range_noise))
     cam = PinholeCamera.from_fov(width, height, hfov_deg, frame="cam0")
     target = make_checkerboard_target(rows=rows, cols=cols, square=square, margin=square)
     static = _static_scene(rng, float(wall_distance))

@@ -243,6 +243,15 @@ class SpinningLidarModel:
         args.update(overrides)
         return cls(**args)  # type: ignore[arg-type]
 
+    @classmethod
+    def named(cls, name: str, **overrides: object) -> SpinningLidarModel:
+        """The model called ``name`` (``"hdl64e"`` or ``"vlp16"``) with ``overrides``."""
+        if name == "hdl64e":
+            return cls.hdl64e(**overrides)
+        if name == "vlp16":
+            return cls.vlp16(**overrides)
+        raise InputFormatError(f"lidar: 'hdl64e' or 'vlp16', got {name!r}")
+
     @property
     def n_rings(self) -> int:
         """Number of lasers."""

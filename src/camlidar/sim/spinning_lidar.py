@@ -86,11 +86,9 @@ class _Rig:
         return np.asarray(T_world_lidar @ self.T_lidar_cam0 @ se3.inverse(self.T_cam_rig[c]))
 
 
-def _check_options(scene: str, lidar: str, n_scans: int, cameras: int) -> None:
+def _check_options(scene: str, n_scans: int, cameras: int) -> None:
     if scene not in ("street", "garage"):
         raise InputFormatError(f"scene: 'street' or 'garage', got {scene!r}")
-    if lidar not in ("hdl64e", "vlp16"):
-        raise InputFormatError(f"lidar: 'hdl64e' or 'vlp16', got {lidar!r}")
     if not 1 <= n_scans <= 200:
         raise InputFormatError(f"n_scans: expected 1..200, got {n_scans}")
     if cameras not in (1, 2):
@@ -101,15 +99,8 @@ def _rig(
     rng: np.random.Generator, scene: str, n_scans: int, cameras: int, lidar: str, width: int,
     height: int, hfov_deg: float, baseline: float, reflectivity_noise: float, response: str,
 ) -> _Rig:
-    model_kw: dict[str, Any] = {
-        "reflectivity_sigma": float(reflectivity_noise),
-        "reflectivity_response": response,
-    }
-    model = (
-        SpinningLidarModel.hdl64e(**model_kw)
-        if lidar == "hdl64e"
-        else SpinningLidarModel.vlp16(**model_kw)
-    )
+    model = SpinningLidarModel.named(lidar, reflectivity_sigma=float(reflectivity_noise),
+                                     reflectivity_response=response)
     cams = [
         PinholeCamera.from_fov(width, height, hfov_deg, frame=f"cam{i}") for i in range(cameras)
     ]
@@ -207,7 +198,7 @@ def simulate_spinning_lidar(
     supersample: int = 2,
 ) -> SimulatedDataset:
     """Simulate ``n_scans`` scan–image pairs; see the module docstring."""
-    _check_options(scene, lidar, n_scans, cameras)
+    _check_options(scene, n_scans, cameras)
     rng = np.random.default_rng(seed)
     rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
                reflectivity_noise, response)
@@ -302,7 +293,7 @@ def spinning_lidar_scene(
     made and discarded so that later draws of the stream stay the same). The noise and the
     nominal then come from :func:`draw_spinning_lidar`.
     """
-    _check_options(scene, lidar, n_scans, cameras)
+    _check_options(scene, n_scans, cameras)
     rng = np.random.default_rng(seed)
     rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
                reflectivity_noise, response)
