@@ -70,6 +70,44 @@ def test_kernel_bit_equal_across_flushes_and_pairs(soft: bool) -> None:
         assert np.array_equal(hist[m], ref)
 
 
+@pytest.mark.parametrize("ny", [100, 300])
+def test_kernel_bit_equal_for_other_fraction_widths(ny: int) -> None:
+    # 100 grey bins: 25 fraction bits (the 65-128-bin copy of the vote loop); 300: 23, which
+    # no specialised copy covers (the general one). Non-square histograms, images of two
+    # sizes, odd point counts (the vote loop's unrolled remainder), one and two candidates.
+    # Every point is in view, so each must cast exactly one vote.
+    rng = np.random.default_rng(11)
+    sizes = [2049, 777, 1]
+    n = sum(sizes)
+    P = np.c_[rng.uniform(-1, 1, n), rng.uniform(-0.8, 0.8, n), rng.uniform(2, 8, n)]
+    P = P.astype(np.float32)
+    nx = 40
+    xb = rng.integers(0, nx, n).astype(np.uint8)
+    starts = np.r_[0, np.cumsum(sizes)].astype(np.int64)
+    wh = np.array([[40, 30], [23, 17], [40, 30]], dtype=np.int64)
+    imgs = [pk.quantise_image(rng.uniform(0, 1, (h, w)).astype(np.float32), ny) for w, h in wh]
+    off = np.r_[0, np.cumsum([im.size for im in imgs])[:-1]].astype(np.int64)
+    intr = np.array([[12.0, 12.0, 20.0, 15.0], [7.0, 7.0, 11.0, 8.0], [12.0, 12.0, 20.0, 15.0]],
+                    dtype=np.float32)
+    T = np.stack(
+        [[se3.se3_exp(rng.normal(0, 0.05, 6))[:3] for _ in range(3)] for _ in range(2)]
+    ).astype(np.float32)
+    flat = np.concatenate([im.reshape(-1) for im in imgs])
+    for soft in (True, False):
+        for M in (1, 2):
+            hist = np.zeros((M, nx, ny))
+            pk.scan_histogram_kernel(np.ascontiguousarray(P.T), xb, starts, T[:M], intr, flat,
+                                     off, wh, soft, hist)
+            for m in range(M):
+                ref = np.zeros((nx, ny))
+                for k in range(3):
+                    a, b = starts[k], starts[k + 1]
+                    ref += joint_histogram_numpy(P[a:b], xb[a:b], T[m, k], intr[k], imgs[k],
+                                                 nx, ny, soft)
+                assert ref.sum() == n
+                assert np.array_equal(hist[m], ref)
+
+
 @pytest.mark.parametrize("statistic", ["mi", "chi2", "nid"])
 def test_statistic_kernel_matches_numpy(statistic: str) -> None:
     rng = np.random.default_rng(3)

@@ -13,12 +13,15 @@ search needs.
 
 Per chunk and candidate, two stages:
 
-1. projection (branch-free, vectorised by the compiler): pixel index, bilinear weights
-   and histogram row of every point, row -1 for points that do not vote;
+1. projection (branch-free, vectorised by the compiler; for several candidates 512-bit
+   vectors where the CPU has them): pixel index, bilinear weights and histogram row of
+   every point, row -1 for points that do not vote, into the four rows of one int32 buffer;
 2. gather and vote (scalar, integer only): the bilinear sample, the soft bin, one integer
    add. The image lines of points a little ahead are prefetched into L2 (the images do not
    all fit in cache; an L2 hint measured faster than an L1 hint, which competes with the
-   histogram and the stage-1 buffers for L1).
+   histogram and the stage-1 buffers for L1). This loop is bound by its instruction count
+   (about 30 a voting point), so it reads the four rows from one pointer and is compiled
+   once per fixed-point width, with the shift and mask as constants.
 
 Fixed point, and why the histogram is exact: an image value is an integer ``I`` in units
 of ``2**-k`` grey bin (``k`` = :func:`image_frac_bits`, 10 for up to 64 bins, so 1/1024 of a
@@ -82,6 +85,14 @@ STATISTIC_CODES = {"mi": 0, "chi2": 1, "nid": 2}
 
 _CHUNK = 2048  # points a chunk: 32 kB of stage-1 buffers (2048 measured 2-5 % faster than 1024)
 _AHEAD = 128  # prefetch distance in points (enough image lines in flight to hide latency)
+# The stage-1 outputs Q, A, B, R are the rows of one int32 buffer, _ROW entries apart (Q
+# with the prefetch tail): stage 2 reaches all four from one pointer at constant offsets,
+# which leaves the registers its loop needs free (with four arrays three pointers were
+# reloaded from the stack for every point).
+_ROW = _CHUNK + _AHEAD
+_OFF_A = _ROW
+_OFF_B = 2 * _ROW
+_OFF_R = 3 * _ROW
 # A packed vote: count at bit 44, fraction (< 2**26) below. Between flushes a cell's
 # fraction sum stays < 2**18 * 2**26 = 2**44 and its count < 2**18 (bits 44..61).
 _COUNT_SHIFT = 44
@@ -140,6 +151,34 @@ def _prefetch_intrinsic(typingctx: Any, arr: Any, idx: Any) -> Any:
 
 # As seen from compiled code: _prefetch(array, index).
 _prefetch = cast("Callable[[Any, Any], None]", _prefetch_intrinsic)
+
+
+@intrinsic
+def _wide_vectors_intrinsic(typingctx: Any) -> Any:
+    """Let the compiler use 512-bit vectors in the calling function (no effect on results).
+
+    On CPUs with AVX-512 LLVM still prefers 256-bit vectors unless a function asks for
+    more; the vectorised projection of stage 1 runs faster 16 lanes wide (elementwise IEEE
+    operations in the same order, no reductions: the same bits at any width). Where the
+    CPU has no 512-bit vectors the request is ignored.
+    """
+    sig = types.void()
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        # LLVM's per-function string attribute; llvmlite's attribute set only admits the
+        # attributes it lists by name, so it is added to the underlying set directly. Should
+        # a later llvmlite store attributes otherwise, the hint is skipped: it only affects
+        # speed, never a result.
+        attrs = builder.function.attributes
+        if isinstance(attrs, set):
+            set.add(attrs, '"prefer-vector-width"="512"')
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# As seen from compiled code: _wide_vectors(), in the function it applies to.
+_wide_vectors = cast("Callable[[], None]", _wide_vectors_intrinsic)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=_FM, inline="always")
@@ -212,44 +251,27 @@ def _project_chunk(
         R[r] = np.int32(xb[r]) * ny32 if ok else np.int32(-1)
 
 
-# Not inlined: as a function of its own the loop keeps its values in registers and the
-# compiler specialises it on ``soft`` and ``ahead`` outside the loop.
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _vote_chunk(
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _vote_point(
     im: NDArray[np.uint16],
-    W: int,
-    n: int,
-    Q: NDArray[np.int32],
-    A: NDArray[np.int32],
-    B: NDArray[np.int32],
-    R: NDArray[np.int32],
+    ww: np.uint64,
+    buf: NDArray[np.int32],
+    r: int,
     soft: bool,
-    ahead: int,
     fb: int,
     acc: NDArray[np.int64],
 ) -> None:
-    """Stage 2: bilinear sample and packed vote of the ``n`` points of a chunk.
+    """Stage 2 for point ``r`` of a chunk: bilinear sample and packed vote, if it votes.
 
     Integer arithmetic only: ``g0``, ``g1`` interpolate along u in units of 2**-(k+8)
-    bin, ``g`` along v in units of 2**-fb. ``ahead`` > 0 prefetches the image lines of
-    the point that many places ahead (the first candidate; the others find the lines in
-    cache); ``Q`` then holds ``n + ahead`` entries.
+    bin, ``g`` along v in units of 2**-fb. ``buf`` holds the stage-1 rows Q, A, B, R.
     """
-    ww = np.uint64(W)
-    one_u = np.uint64(1)
-    low_mask = (np.int64(1) << fb) - np.int64(1)
-    half = np.int64(1) << (fb - 1)
-    for r in range(n):
-        if ahead > 0:
-            qa = np.uint64(Q[r + ahead])
-            _prefetch(im, qa)
-            _prefetch(im, qa + ww + one_u)
-        row = R[r]
-        if row < 0:
-            continue
-        q = np.uint64(Q[r])
-        a = np.int64(A[r])
-        b = np.int64(B[r])
+    row = buf[_OFF_R + r]
+    if row >= 0:
+        one_u = np.uint64(1)
+        q = np.uint64(buf[r])
+        a = np.int64(buf[_OFF_A + r])
+        b = np.int64(buf[_OFF_B + r])
         i00 = np.int64(im[q])
         i01 = np.int64(im[q + one_u])
         i10 = np.int64(im[q + ww])
@@ -260,9 +282,76 @@ def _vote_chunk(
         if soft:
             # Lower bin g >> fb (0..ny-1) in the row, the fraction (low fb bits) packed
             # beside the count.
+            low_mask = (np.int64(1) << fb) - np.int64(1)
             acc[np.uint64(row + (g >> fb))] += _COUNT_ONE + (g & low_mask)
         else:
+            half = np.int64(1) << (fb - 1)
             acc[np.uint64(row + ((g + half) >> fb))] += _COUNT_ONE
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _vote_loop(
+    im: NDArray[np.uint16],
+    W: int,
+    n: int,
+    buf: NDArray[np.int32],
+    soft: bool,
+    ahead: int,
+    fb: int,
+    acc: NDArray[np.int64],
+) -> None:
+    """Stage 2 for the ``n`` points of a chunk (see :func:`_vote_point`).
+
+    ``ahead`` > 0 prefetches the image lines of the point that many places ahead (the first
+    candidate; the others find the lines in cache); row Q of ``buf`` then holds
+    ``n + ahead`` entries. Without prefetch the loop is unrolled by two (fewer loop
+    instructions a point: the vote loop alone 3-5 % faster, 1-2 % for 13 candidates).
+    """
+    ww = np.uint64(W)
+    if ahead > 0:
+        one_u = np.uint64(1)
+        for r in range(n):
+            qa = np.uint64(buf[r + ahead])
+            _prefetch(im, qa)
+            _prefetch(im, qa + ww + one_u)
+            _vote_point(im, ww, buf, r, soft, fb, acc)
+    else:
+        r = 0
+        while r + 2 <= n:
+            _vote_point(im, ww, buf, r, soft, fb, acc)
+            _vote_point(im, ww, buf, r + 1, soft, fb, acc)
+            r += 2
+        if r < n:
+            _vote_point(im, ww, buf, r, soft, fb, acc)
+
+
+# Stage 2 compiled once per fraction width fb (26, 25, 24: up to 64, 128, 256 grey bins), so
+# that the shift and the mask are constants and free two more registers; not inlined into
+# the kernel: as functions of their own the loops keep their values in registers and the
+# compiler specialises them on ``soft`` and ``ahead`` outside the loop.
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _vote_chunk_fb26(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                     soft: bool, ahead: int, acc: NDArray[np.int64]) -> None:
+    _vote_loop(im, W, n, buf, soft, ahead, 26, acc)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _vote_chunk_fb25(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                     soft: bool, ahead: int, acc: NDArray[np.int64]) -> None:
+    _vote_loop(im, W, n, buf, soft, ahead, 25, acc)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _vote_chunk_fb24(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                     soft: bool, ahead: int, acc: NDArray[np.int64]) -> None:
+    _vote_loop(im, W, n, buf, soft, ahead, 24, acc)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _vote_chunk_any(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                    soft: bool, ahead: int, fb: int, acc: NDArray[np.int64]) -> None:
+    """Stage 2 for any other fb (more than 256 grey bins)."""
+    _vote_loop(im, W, n, buf, soft, ahead, fb, acc)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -308,17 +397,76 @@ def scan_histogram_kernel(
     :func:`quantise_image` makes them (nothing is clamped). Fewer than :data:`MAX_VOTES`
     points per call.
     """
+    if T.shape[0] > 1:
+        _scan_many(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+    else:
+        _scan_one(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+
+
+# The kernel proper, compiled twice: for several candidates stage 1 runs 512-bit wide where
+# the CPU has such vectors (4-5 % faster for 13 candidates); for one candidate the wide
+# version was no faster with the points in cache and 3-4 % slower with 10^7 points
+# streaming from memory, so it stays 256-bit.
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _scan_many(
+    P3: NDArray[np.float32],
+    xbin: NDArray[np.uint8],
+    starts: NDArray[np.int64],
+    T: NDArray[np.float32],
+    intr: NDArray[np.float32],
+    img: NDArray[np.uint16],
+    img_off: NDArray[np.int64],
+    img_wh: NDArray[np.int64],
+    soft: bool,
+    hist: NDArray[np.float64],
+) -> None:
+    _wide_vectors()
+    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _scan_one(
+    P3: NDArray[np.float32],
+    xbin: NDArray[np.uint8],
+    starts: NDArray[np.int64],
+    T: NDArray[np.float32],
+    intr: NDArray[np.float32],
+    img: NDArray[np.uint16],
+    img_off: NDArray[np.int64],
+    img_wh: NDArray[np.int64],
+    soft: bool,
+    hist: NDArray[np.float64],
+) -> None:
+    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _scan_body(
+    P3: NDArray[np.float32],
+    xbin: NDArray[np.uint8],
+    starts: NDArray[np.int64],
+    T: NDArray[np.float32],
+    intr: NDArray[np.float32],
+    img: NDArray[np.uint16],
+    img_off: NDArray[np.int64],
+    img_wh: NDArray[np.int64],
+    soft: bool,
+    hist: NDArray[np.float64],
+) -> None:
+    """The body of :func:`scan_histogram_kernel` (inlined into each compiled version)."""
     M = T.shape[0]
     ny = hist.shape[2]
     fb = image_frac_bits(ny) + 2 * WEIGHT_BITS
     n_pairs = starts.shape[0] - 1
     acc = np.zeros((M, hist.shape[1] * ny), dtype=np.int64)
-    # _AHEAD entries of tail: the prefetch reads past the chunk without a bounds test (stale
-    # entries there are pixel indices too, and a prefetch never faults).
-    Q = np.zeros(_CHUNK + _AHEAD, dtype=np.int32)
-    A = np.empty(_CHUNK, dtype=np.int32)
-    B = np.empty(_CHUNK, dtype=np.int32)
-    R = np.empty(_CHUNK, dtype=np.int32)
+    # Rows Q, A, B, R of the stage-1 outputs. Q has _AHEAD entries of tail: the prefetch
+    # reads past the chunk without a bounds test (stale entries there are pixel indices
+    # too, and a prefetch never faults).
+    buf = np.zeros(4 * _ROW, dtype=np.int32)
+    Q = buf[:_OFF_A]
+    A = buf[_OFF_A:_OFF_B]
+    B = buf[_OFF_B:_OFF_R]
+    R = buf[_OFF_R:]
     X = P3[0]
     Y = P3[1]
     Z = P3[2]
@@ -344,7 +492,15 @@ def scan_histogram_kernel(
                     X[c0:c1], Y[c0:c1], Z[c0:c1], xbin[c0:c1], T[m, k],
                     fx, fy, cx, cy, W, H, ny, Q, A, B, R,
                 )  # fmt: skip
-                _vote_chunk(im, W, n, Q, A, B, R, soft, _AHEAD if m == 0 else 0, fb, acc[m])
+                ahead = _AHEAD if m == 0 else 0
+                if fb == 26:
+                    _vote_chunk_fb26(im, W, n, buf, soft, ahead, acc[m])
+                elif fb == 25:
+                    _vote_chunk_fb25(im, W, n, buf, soft, ahead, acc[m])
+                elif fb == 24:
+                    _vote_chunk_fb24(im, W, n, buf, soft, ahead, acc[m])
+                else:
+                    _vote_chunk_any(im, W, n, buf, soft, ahead, fb, acc[m])
     for m in range(M):
         _flush(acc[m], ny, fb, hist[m])
 
