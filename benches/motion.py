@@ -15,7 +15,9 @@
     (seed §4.1.2) schemes, per fiducial motion source.
 (f) motion-discrete over several scenario seeds (general motion): error spread and NEES of
     the reported covariance (chi-square with 6 degrees of freedom when honest), for each
-    translation noise per step of the fiducial motions given.
+    translation noise per step of the fiducial motions given; ``--tracks`` replaces the
+    method's image correspondences (truth-predicted warp, or exact partners plus iid noise)
+    to tell what the tracks add from what the rest does.
 (g) The Cramér-Rao bound of the same joint problem on the scenarios' true motions with
     idealised image points: what the fiducial noise alone leaves of the lever arm.
 (h) One scene fixed, only the fiducial noise redrawn: the reported covariance against the
@@ -23,6 +25,7 @@
     that many draws, ``honest_95``), and the offset the image tracks add.
 
     python benches/motion.py [--quick] [--sections abcdefgh] [--fiducial-noise-mm 0.5,1,2]
+        [--tracks own|truth-predicted|exact]
 """
 
 from __future__ import annotations
@@ -245,9 +248,64 @@ def bench_discrete(steps: int) -> list[dict[str, Any]]:
     return rows
 
 
+TRACKS = ("own", "truth-predicted", "exact")
+
+
+def _scenario_cameras(seed: int, steps: int) -> tuple[Any, np.ndarray]:
+    """The motion-lrf scene and camera poses ``T_world_cam0`` (steps, 4, 4) of a seed.
+
+    Rebuilt with the scenario's own draws (the scene is its generator's first draw, the
+    general-motion path its second); checked against the scenario's true motions, so a
+    change of the scenario raises here instead of giving wrong correspondences.
+    """
+    from camlidar.sim.motion_lrf import T_BASE_CAM0, motion_lrf_scene
+    from camlidar.sim.trajectories import general_motion
+
+    rng = np.random.default_rng(seed)
+    scene = motion_lrf_scene(rng, "complex", "good")
+    traj = general_motion(rng, steps, rate_hz=3.0, radius=0.6, max_angle_deg=30.0,
+                          max_hz=0.25, center=(0.0, 0.0, 0.6))
+    T_wc = traj.T_world_body @ T_BASE_CAM0
+    X, B = _true_steps(seed, steps)
+    for k in range(steps - 1):
+        A = se3.inverse(T_wc[k]) @ T_wc[k + 1]
+        if not np.allclose(A, X @ B[k] @ se3.inverse(X), atol=1e-9):
+            raise RuntimeError("the rebuilt motion-lrf camera path does not match the scenario")
+    return scene, T_wc
+
+
+def _exact_pairs(pairs: list[Any], frames: list[int], scene: Any, T_wc: np.ndarray,
+                 noise_px: float, focal: float, rng: np.random.Generator) -> list[Any]:
+    """Each pair's first-image points with their exact partners: the surface point each one
+    sees (ray cast), projected into the second camera (true relative pose; points hidden
+    there dropped), then iid Gaussian noise of ``noise_px`` on every coordinate of both."""
+    from camlidar.optim.handeye_epipolar import EpipolarPair
+    from camlidar.sim.raycast import raycast
+
+    out = []
+    for p in pairs:
+        Ta, Tb = T_wc[frames[p.span[0]]], T_wc[frames[p.span[1]]]
+        rays = np.column_stack([p.x0, np.ones(len(p.x0))])
+        d_w = se3.transform_points(se3.make_transform(Ta[:3, :3], np.zeros(3)), rays)
+        hit = raycast(scene, Ta[:3, 3], d_w)
+        P_w = np.asarray(hit.point)[hit.hit]
+        back = P_w - Tb[:3, 3]
+        seen = raycast(scene, Tb[:3, 3], back)
+        P_b = se3.transform_points(se3.inverse(Tb), P_w)
+        ok = (seen.hit & (np.abs(seen.range - np.linalg.norm(back, axis=1)) < 1e-3)
+              & (P_b[:, 2] > 0.05))
+        x0 = p.x0[hit.hit][ok]
+        x1 = P_b[ok, :2] / P_b[ok, 2:3]
+        s = noise_px / focal
+        out.append(EpipolarPair(x0 + rng.normal(0.0, s, x0.shape),
+                                x1 + rng.normal(0.0, s, x1.shape), p.span))
+    return out
+
+
 def bench_discrete_trials(
     steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True,
-    image_scale: bool = True, told_m: float | None = None,
+    image_scale: bool = True, told_m: float | None = None, tracks: str = "own",
+    exact_noise_px: float = 0.1,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """motion-discrete (joint, given fiducial motions) over scenario seeds: error and NEES.
 
@@ -258,7 +316,17 @@ def bench_discrete_trials(
     the images alone leave. ``told_m`` tells the method another translation noise than the
     simulated one (0.05 deg of rotation noise then too): exact motions told 2 mm show what
     the images add at the weights that 2 mm per step gives them.
+
+    ``tracks`` (a diagnosis of the image part; the method's tracking replaced for the run):
+    ``own`` the method as is; ``truth-predicted`` its tracker with the second image warped
+    by the true camera rotation instead of the one the start and the noisy fiducial motions
+    predict; ``exact`` the tracked first-image points with exact partners plus iid noise of
+    ``exact_noise_px`` (``_exact_pairs``): image errors that are independent by construction.
     """
+    from camlidar.methods import motion_discrete as md
+
+    if tracks not in TRACKS:
+        raise ValueError(f"tracks: one of {TRACKS}, got {tracks!r}")
     sc = get_scenario("motion-lrf")
     m = get_method("motion-discrete")
     exact = fiducial_noise_m == 0
@@ -271,12 +339,32 @@ def bench_discrete_trials(
                              "estimate_fiducial_sigma": estimate,
                              "estimate_image_scale": image_scale})
     rows = []
+    own_tracker = md.track_pairs
     for seed in seeds:
         ds = sc.simulate(seed=seed, motion="general", steps=steps, images=True,
                          motion_noise_m=fiducial_noise_m,
                          motion_noise_deg=0.0 if exact else 0.05)
+        if tracks != "own":
+            X_t, B_t = _true_steps(seed, steps)
+            focal = float(ds.observations.camera.K[0, 0])
+            geometry = _scenario_cameras(seed, steps) if tracks == "exact" else None
+            noise_rng = np.random.default_rng(1000 + seed)
+
+            def replaced(obs: Any, cfg_: Any, setup: Any, X: Any, B: Any,
+                         X_t: Any = X_t, B_t: Any = B_t, focal: float = focal,
+                         geometry: Any = geometry, noise_rng: Any = noise_rng) -> Any:
+                if geometry is None:  # truth-predicted
+                    return own_tracker(obs, cfg_, setup, X_t, B_t)
+                pairs, reasons = own_tracker(obs, cfg_, setup, X, B)
+                return _exact_pairs(pairs, setup.frames, geometry[0], geometry[1],
+                                    exact_noise_px, focal, noise_rng), reasons
+
+            md.track_pairs = replaced
         t0 = time.perf_counter()
-        r = m.calibrate(ds.observations, cfg, None)
+        try:
+            r = m.calibrate(ds.observations, cfg, None)
+        finally:
+            md.track_pairs = own_tracker
         dt = time.perf_counter() - t0
         e = compare_results(r, ds.truth)[0]
         truth = ds.truth.extrinsics[0]
@@ -290,6 +378,7 @@ def bench_discrete_trials(
             J = np.hstack([np.eye(3), -se3.hat(est.T[:3, 3])])
             sig_xyz = 1000 * np.sqrt(np.diag(J @ est.covariance @ J.T))
         rows.append({"poses": steps, "fiducial_noise_mm": 1000 * fiducial_noise_m,
+                     "tracks": tracks,
                      "told_mm": float(1000 * cfg["fiducial_sigma_m"]),
                      "estimated": estimate, "seed": seed,
                      "pairs": r.diagnostics["n_pairs"],
@@ -301,17 +390,23 @@ def bench_discrete_trials(
                      "rot_err_deg": e.rotation_deg, "trans_err_mm": e.translation_m * 1000,
                      "nees": e.nees, "time_s": dt,
                      "err_xyz_mm": " ".join(f"{v:.1f}" for v in err_xyz),
-                     "sigma_xyz_mm": " ".join(f"{v:.1f}" for v in sig_xyz)})
+                     "sigma_xyz_mm": " ".join(f"{v:.1f}" for v in sig_xyz),
+                     # The error in reported sigmas along each axis (|z| ~ 1 if honest).
+                     "z_xyz": " ".join(f"{v:+.2f}" for v in err_xyz / sig_xyz),
+                     "_z": (err_xyz / sig_xyz).tolist()})
     a = np.array([[r["rot_err_deg"], r["trans_err_mm"], r["nees"]] for r in rows])
+    z2 = np.mean(np.array([r.pop("_z") for r in rows]) ** 2, axis=0)
     summary = {"poses": steps, "fiducial_noise_mm": 1000 * fiducial_noise_m,
-               "estimated": estimate, "trials": len(rows),
+               "tracks": tracks, "estimated": estimate, "trials": len(rows),
                "rot_err_deg_median": float(np.median(a[:, 0])),
                "rot_err_deg_max": float(np.max(a[:, 0])),
                "trans_err_mm_median": float(np.median(a[:, 1])),
                "trans_err_mm_max": float(np.max(a[:, 1])),
                "nees_mean": float(np.mean(a[:, 2])),
                # chi-square(6) 95 % point: about 1 in 20 trials should exceed it.
-               "nees_above_12.6": int(np.sum(a[:, 2] > 12.59))}
+               "nees_above_12.6": int(np.sum(a[:, 2] > 12.59)),
+               # Mean square of the errors in sigmas per axis: 1 each if honest.
+               "z2_mean_xyz": " ".join(f"{v:.2f}" for v in z2)}
     return rows, summary
 
 
@@ -503,6 +598,13 @@ def main() -> int:
                     help="section (h): seed of the fiducial-noise draws (default 1234)")
     ap.add_argument("--pair-steps", default="1,2,3",
                     help="section (g): comma-separated frames apart of the image pairs")
+    ap.add_argument("--tracks", default="own", choices=TRACKS,
+                    help="section (f): the image correspondences: the method's own (default), "
+                         "its tracker warped by the true rotation (truth-predicted), or exact "
+                         "partners of the tracked points plus iid noise (exact)")
+    ap.add_argument("--exact-noise-px", type=float, default=0.1,
+                    help="section (f) with --tracks exact: iid noise per coordinate, px "
+                         "(default 0.1)")
     ap.add_argument("--fixed-fiducial-sigma", action="store_true",
                     help="section (f): estimate_fiducial_sigma=false (the method takes the "
                          "fiducial noise as given)")
@@ -573,14 +675,16 @@ def main() -> int:
                         n_poses, seeds, mm / 1000, estimate=not args.fixed_fiducial_sigma,
                         image_scale=not args.no_image_scale,
                         told_m=None if args.fiducial_sigma_mm is None
-                        else args.fiducial_sigma_mm / 1000)
+                        else args.fiducial_sigma_mm / 1000, tracks=args.tracks,
+                        exact_noise_px=args.exact_noise_px)
                     out["discrete_trials"] += rows
                     out["discrete_trials_summary"].append(summary)
-                    _table(rows, ["poses", "fiducial_noise_mm", "told_mm", "estimated", "seed",
+                    _table(rows, ["poses", "fiducial_noise_mm", "tracks", "told_mm",
+                                  "estimated", "seed",
                                   "pairs",
                                   "image_variance_factor", "fiducial_sigma_used_mm",
                                   "rot_err_deg", "trans_err_mm", "nees", "err_xyz_mm",
-                                  "sigma_xyz_mm", "time_s"])
+                                  "sigma_xyz_mm", "z_xyz", "time_s"])
             _table(out["discrete_trials_summary"], list(out["discrete_trials_summary"][0]))
         if "g" in run:
             seeds = seed_list or list(range(2 if args.quick else 8))
@@ -633,6 +737,10 @@ def main() -> int:
         part += "_noimagescale"
     if args.fiducial_sigma_mm is not None:
         part += f"_told{args.fiducial_sigma_mm:g}"
+    if "f" in run and args.tracks != "own":
+        part += "_tracks" + args.tracks
+        if args.tracks == "exact" and args.exact_noise_px != 0.1:
+            part += f"{args.exact_noise_px:g}px"
     if "g" in run and args.pair_steps != "1,2,3":
         part += "_pairs" + args.pair_steps.replace(",", "-")
     if "g" in run or "h" in run:
