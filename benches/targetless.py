@@ -9,7 +9,7 @@
 
     python benches/targetless.py [--quick] [--trials N] [--sim-trials N] [--skip-sim]
         [--skip-real] [--sets 0,1] [--variants 0,3] [--scans 5,10] [--stats mi,nid] [--verbose]
-        [--streets 10] [--pool-scans 40]
+        [--streets 10] [--pool-scans 40] [--image-scale 1]
 """
 
 from __future__ import annotations
@@ -310,6 +310,15 @@ def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
         "inlier_mean_nees": float(ne[~gross].mean()) if len(ne) == len(e) and len(ein)
         else None,
         "crlb_mm_deg": _axes_table(np.median(cr, 0)) if len(cr) else None,
+        # the deliverable's ratio: sample std over the median CRLB, per axis
+        "std_over_crlb": [float(v) for v in e.std(0, ddof=1) / np.median(cr, 0)]
+        if len(cr) and len(e) > 1 else None,
+        # standard error of the mean error (is the bias resolved from 0?)
+        "mean_err_sem_mm_deg": _axes_table(e.std(0, ddof=1) / np.sqrt(len(e)))
+        if len(e) > 1 else None,
+        # the ridge: how tightly rho_y and phi_x move together, and on which side the trials lie
+        "corr_rho_y_phi_x": float(np.corrcoef(e[:, 1], e[:, 3])[0, 1]) if len(e) > 2 else None,
+        "frac_phi_x_positive": float(np.mean(e[:, 3] > 0)) if len(e) else None,
         "sigma_mm_deg": _axes_table(np.median(sg, 0)) if len(sg) else None,
         "median_tau": float(np.median([r["tau"] for r in withc])) if withc else None,
         "mean_nees": float(ne.mean()) if len(ne) else None,
@@ -329,6 +338,7 @@ def sim_study(
     n_scenes: int = 10,
     pool_scans: int = 40,
     checkpoint: Callable[[list[dict[str, Any]]], None] | None = None,
+    image_scale: int = 1,
 ) -> list[dict[str, Any]]:
     """Error spread against the reported uncertainty on a pool of simulated streets.
 
@@ -342,15 +352,22 @@ def sim_study(
     recording), over ten streets rather than one. The spread is also split into the part
     within a street (each trial minus its street's mean error) and the street means' spread.
 
+    The images are 414x125 pixels times ``image_scale`` over the same field of view (3:
+    KITTI's 1242x375); the method keeps its defaults, so ``contrast_px`` stays 6 pixels, a
+    third of the angle at scale 3, as on KITTI.
+
     NEES = e^T C^-1 e with C the reported covariance (the CRLB of independent votes times
     the inflation tau); 6 expected, 95 % of trials below 12.59 when C is honest.
     ``checkpoint(rows)`` is called after each scan count and every 10 trials (then with the
     current scan count's trials so far, marked ``partial``), so a long run keeps what it has.
     """
+    if image_scale < 1:
+        raise SystemExit(f"--image-scale: expected an integer >= 1, got {image_scale}")
     rows = []
     t0 = time.perf_counter()
     pool = [
-        spinning_lidar_scene(10000 + s, scene="street", n_scans=pool_scans, width=414, height=125)
+        spinning_lidar_scene(10000 + s, scene="street", n_scans=pool_scans,
+                             width=414 * image_scale, height=125 * image_scale)
         for s in progress(range(n_scenes), "ray-cast streets", total=n_scenes)
     ]
     print(f"  {n_scenes} streets x {pool_scans} stops ray cast in {time.perf_counter() - t0:.0f} s",
@@ -408,6 +425,8 @@ def sim_study(
                 f"    within       {fmt(row['within_street_std_mm_deg'])}\n"
                 f"    street means {fmt(row['street_mean_std_mm_deg'])}\n"
                 f"    CRLB         {fmt(row['crlb_mm_deg'])}\n"
+                f"    std / CRLB   {fmt(row['std_over_crlb'])}  mean's sem "
+                f"{fmt(row['mean_err_sem_mm_deg'])}\n"
                 f"    sigma        {fmt(row['sigma_mm_deg'])}  tau {row['median_tau']}\n"
                 f"    NEES mean {row['mean_nees']:.1f} median {row['median_nees']:.1f} "
                 f"below 12.59 {row['nees_below_12.59']:.0%}  {row['mean_s']:.1f} s/trial",
@@ -433,6 +452,8 @@ def main() -> int:
     ap.add_argument("--stats", default="mi,nid,chi2", help="comma-separated statistics for (a)")
     ap.add_argument("--streets", type=int, default=None, help="streets in the pool (a); 10")
     ap.add_argument("--pool-scans", type=int, default=None, help="stops per street (a); 40")
+    ap.add_argument("--image-scale", type=int, default=1,
+                    help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
     ap.add_argument("--out", default="targetless.json", help="JSON file name in benches/out")
     args = ap.parse_args()
     trials = args.trials or (6 if args.quick else 20)
@@ -462,7 +483,8 @@ def main() -> int:
                 (d / args.out).write_text(json.dumps({**out, "sim": rows}, indent=1))
 
             out["sim"] = sim_study(
-                sim_trials, scans, args.stats.split(","), streets, pool_scans, keep
+                sim_trials, scans, args.stats.split(","), streets, pool_scans, keep,
+                image_scale=args.image_scale,
             )
     out["load_average_end"] = os.getloadavg()[0]
     print(f"load average at end: {out['load_average_end']:.1f}")
