@@ -305,7 +305,7 @@ def _exact_pairs(pairs: list[Any], frames: list[int], scene: Any, T_wc: np.ndarr
 def bench_discrete_trials(
     steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True,
     image_scale: bool = True, told_m: float | None = None, tracks: str = "own",
-    exact_noise_px: float = 0.1,
+    exact_noise_px: float = 0.1, track_max_residual: float | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """motion-discrete (joint, given fiducial motions) over scenario seeds: error and NEES.
 
@@ -337,7 +337,8 @@ def bench_discrete_trials(
                              "fiducial_sigma_floor_m": 1e-4 if exact else 0.0002,
                              "fiducial_sigma_floor_deg": 0.002 if exact else 0.005,
                              "estimate_fiducial_sigma": estimate,
-                             "estimate_image_scale": image_scale})
+                             "estimate_image_scale": image_scale,
+                             "track_max_residual": track_max_residual})
     rows = []
     own_tracker = md.track_pairs
     for seed in seeds:
@@ -605,6 +606,9 @@ def main() -> int:
     ap.add_argument("--exact-noise-px", type=float, default=0.1,
                     help="section (f) with --tracks exact: iid noise per coordinate, px "
                          "(default 0.1)")
+    ap.add_argument("--track-max-residual", type=float, default=None,
+                    help="section (f): motion-discrete's track_max_residual (drop tracks above "
+                         "this factor on the pair's median Lucas-Kanade residual; default off)")
     ap.add_argument("--fixed-fiducial-sigma", action="store_true",
                     help="section (f): estimate_fiducial_sigma=false (the method takes the "
                          "fiducial noise as given)")
@@ -676,7 +680,8 @@ def main() -> int:
                         image_scale=not args.no_image_scale,
                         told_m=None if args.fiducial_sigma_mm is None
                         else args.fiducial_sigma_mm / 1000, tracks=args.tracks,
-                        exact_noise_px=args.exact_noise_px)
+                        exact_noise_px=args.exact_noise_px,
+                        track_max_residual=args.track_max_residual)
                     out["discrete_trials"] += rows
                     out["discrete_trials_summary"].append(summary)
                     _table(rows, ["poses", "fiducial_noise_mm", "tracks", "told_mm",
@@ -741,6 +746,8 @@ def main() -> int:
         part += "_tracks" + args.tracks
         if args.tracks == "exact" and args.exact_noise_px != 0.1:
             part += f"{args.exact_noise_px:g}px"
+    if "f" in run and args.track_max_residual is not None:
+        part += f"_trackres{args.track_max_residual:g}"
     if "g" in run and args.pair_steps != "1,2,3":
         part += "_pairs" + args.pair_steps.replace(",", "-")
     if "g" in run or "h" in run:

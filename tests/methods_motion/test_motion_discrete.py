@@ -133,6 +133,8 @@ def test_registered_method_on_scenario():
         m.calibrate(ds.observations, resolve_config(m, {"pair_steps": [0, 1]}), None)
     with pytest.raises(InputFormatError, match="fiducial_sigma_m"):
         m.calibrate(ds.observations, resolve_config(m, {"fiducial_sigma_m": 0.0}), None)
+    with pytest.raises(InputFormatError, match="track_max_residual"):
+        m.calibrate(ds.observations, resolve_config(m, {"track_max_residual": 0.5}), None)
     # The fiducial noise is estimated (from 5 mm / 0.1 deg given; 2 mm / 0.05 deg simulated).
     assert d["fiducial_sigma_estimated"] and d["fiducial_sigma_used_m"] < 0.005
 
@@ -235,6 +237,51 @@ def test_rotation_prediction_removes_roll_bias():
     assert uv0.shape[0] > 100 and float(np.median(e)) < 0.05
     uv0p, uv1p = track_features(g0, g1, None, window=15, max_fb_px=0.25)
     assert float(np.median(err(uv0p, uv1p))) > 2 * float(np.median(e))
+
+
+def test_residual_cut_drops_tracks_straddling_a_depth_edge():
+    """A near strip moving 4.6 px in front of a background moving 1.3 px (grey noise 2
+    levels): the patches that straddle the strip's edges fit neither shift. Cutting tracks
+    above 3x the median Lucas-Kanade residual removes nearly all of them and keeps the rest."""
+    cv2 = pytest.importorskip("cv2")
+    from camlidar.optim.handeye_visual_odometry import track_features
+
+    rng = np.random.default_rng(3)
+
+    def texture() -> np.ndarray:
+        g = cv2.GaussianBlur(rng.uniform(0, 255, (240, 320)).astype(np.float32), (0, 0), 2.0)
+        return np.clip((g - g.mean()) * 4 + 128, 0, 255).astype(np.float32)
+
+    bg, fg = texture(), texture()
+    lo, hi, d_bg, d_fg = 120, 200, 1.3, 4.6
+
+    def image(s_bg: float, s_fg: float) -> np.ndarray:
+        def shifted(t: np.ndarray, d: float) -> np.ndarray:
+            M = np.float32([[1, 0, d], [0, 1, 0]])
+            return cv2.warpAffine(t, M, (320, 240), borderMode=cv2.BORDER_REFLECT)
+        cols = np.arange(320)
+        out = shifted(bg, s_bg)
+        near = (cols >= lo + s_fg) & (cols < hi + s_fg)
+        out[:, near] = shifted(fg, s_fg)[:, near]
+        return np.clip(out + rng.normal(0.0, 2.0, out.shape) + 0.5, 0, 255).astype(np.uint8)
+
+    g0, g1 = image(0.0, 0.0), image(d_bg, d_fg)
+
+    def tracks(k: float | None) -> tuple[np.ndarray, np.ndarray]:
+        uv0, uv1 = track_features(g0, g1, None, window=15, max_fb_px=0.25, max_residual=k)
+        u = uv0[:, 0]
+        shift = np.where((u >= lo) & (u < hi), d_fg, d_bg)
+        e = np.hypot(uv1[:, 0] - u - shift, uv1[:, 1] - uv0[:, 1])
+        return e, np.minimum(np.abs(u - lo), np.abs(u - hi))
+
+    e_all, d_all = tracks(None)
+    e_cut, d_cut = tracks(3.0)
+    # Without the cut: 32 tracks within 7 px of an edge, some of them off by pixels.
+    assert int(np.sum(d_all < 7)) >= 20 and float(np.max(e_all[d_all < 7])) > 2.0
+    # With it: at most 6 of those are left, and all kept tracks are within 0.5 px.
+    assert int(np.sum(d_cut < 7)) <= 6 and float(np.max(e_cut)) < 0.5
+    # The tracks on one surface (over 12 px from an edge) are kept: 568 of 581.
+    assert np.sum(d_cut > 12) >= 0.95 * np.sum(d_all > 12)
 
 
 

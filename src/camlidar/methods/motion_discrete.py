@@ -10,7 +10,9 @@ odometry). Pipeline:
 3. image correspondences (Shi–Tomasi + Lucas–Kanade checked forward and backward, RANSAC on
    the essential matrix) for image pairs ``pair_steps`` frames apart. Image ``b`` is first
    warped by the camera rotation that the start and the fiducial motions predict
-   (``predict_rotation``), so the translational tracker only follows the parallax;
+   (``predict_rotation``), so the translational tracker only follows the parallax.
+   Optionally (``track_max_residual`` = k, off by default) tracks whose Lucas–Kanade patch
+   residual exceeds k x the pair's median are dropped: patches straddling a depth edge;
 4. ``scheme="joint"`` (default) solves for ``X`` and every per-step fiducial motion in one
    least squares: eq. 15 over all pairs (a pair several frames apart is tied to the
    product of its steps' motions) plus each step's measurement (scan match / odometry)
@@ -80,6 +82,8 @@ DEFAULTS: dict[str, Any] = {
     "predict_rotation": True,
     "track_window": 15,
     "track_fb_px": 0.25,
+    # None, or k: drop tracks whose Lucas-Kanade residual exceeds k x the pair's median.
+    "track_max_residual": None,
     "max_corners": 2000,
     "corner_quality": 0.003,
     "corner_distance": 5.0,
@@ -124,6 +128,23 @@ def _fiducial_sigmas(cfg: Mapping[str, Any]) -> tuple[tuple[float, float], tuple
             raise InputFormatError(f"option {name!r}: must be a positive number, got {cfg[name]!r}")
         vals.append(v)
     return (vals[0], float(np.radians(vals[1]))), (vals[2], float(np.radians(vals[3])))
+
+
+def _track_max_residual(cfg: Mapping[str, Any]) -> float | None:
+    """Option ``track_max_residual``: ``None`` (off) or a factor > 1 on the median residual."""
+    value = cfg["track_max_residual"]
+    if value is None:
+        return None
+    try:
+        k = float(value)
+    except (TypeError, ValueError):
+        k = float("nan")
+    if not (np.isfinite(k) and k > 1.0):
+        raise InputFormatError(
+            "option 'track_max_residual': expected null (off) or a number above 1 (a factor on "
+            f"the median Lucas-Kanade residual of an image pair), got {value!r}"
+        )
+    return k
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,7 +212,8 @@ def track_pairs(
         obs.images, obs.camera, pairs=[(frames[a], frames[b]) for a, b in spans],
         rotations=rotations, window=int(cfg["track_window"]),
         max_fb_px=float(cfg["track_fb_px"]), max_corners=int(cfg["max_corners"]),
-        quality=float(cfg["corner_quality"]), min_distance=float(cfg["corner_distance"]))
+        quality=float(cfg["corner_quality"]), min_distance=float(cfg["corner_distance"]),
+        max_residual=_track_max_residual(cfg))
     pairs = [EpipolarPair(c[0], c[1], sp) for c, sp in zip(corr, spans, strict=True)
              if c is not None]
     return pairs, reasons
@@ -229,6 +251,7 @@ def calibrate_motion_discrete(
         raise InsufficientDataError("motion-discrete needs the camera images and camera model")
     scheme = handeye._check_choice(cfg, "scheme", ("joint", "alternate"))
     fid_sigma, fid_floor = _fiducial_sigmas(cfg)
+    _track_max_residual(cfg)  # checked before any tracking
     setup = discrete_setup(obs, cfg)
     he_cfg, notes, B0, B_odo = setup.he_cfg, setup.notes, setup.B0, setup.B_odo
     frames, steps, spans = setup.frames, setup.steps, setup.spans

@@ -46,6 +46,7 @@ def track_features(
     max_corners: int = 800,
     quality: float = 0.01,
     min_distance: float = 7.0,
+    max_residual: float | None = None,
 ) -> tuple[Array, Array]:
     """Corners of ``g0`` tracked into ``g1``: (N, 2) and (N, 2) pixels, checked both ways.
 
@@ -62,6 +63,11 @@ def track_features(
         max_fb_px: largest forward-backward disagreement kept, pixels.
         max_corners, quality, min_distance: Shi–Tomasi corner selection (OpenCV's
             ``goodFeaturesToTrack``: count, quality relative to the best corner, spacing).
+        max_residual: ``None`` keeps every track that passes the forward-backward check.
+            A number ``k`` also drops the tracks whose forward Lucas–Kanade residual (mean
+            absolute grey difference per pixel of the final patch) exceeds ``k`` times the
+            median residual of the kept tracks of this pair. A patch that straddles a depth
+            edge holds two surfaces that move differently, so no single shift matches it.
     """
     import cv2
 
@@ -75,12 +81,19 @@ def track_features(
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT)
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
     win = (int(window), int(window))
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(g0, g1w, p0, None, winSize=win, maxLevel=4,
-                                          criteria=crit)
+    p1, st1, err = cv2.calcOpticalFlowPyrLK(g0, g1w, p0, None, winSize=win, maxLevel=4,
+                                            criteria=crit)
     p0b, st2, _ = cv2.calcOpticalFlowPyrLK(g1w, g0, p1, None, winSize=win, maxLevel=4,
                                            criteria=crit)
     fb = np.linalg.norm((p0 - p0b).reshape(-1, 2), axis=1)
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < max_fb_px)
+    if max_residual is not None and np.any(ok):
+        # OpenCV leaves the residual of a lost track undefined: read only the kept ones.
+        res = np.full(ok.shape, np.inf)
+        res[ok] = err.ravel()[ok]
+        ok &= np.isfinite(res)
+        if np.any(ok):
+            ok &= res <= float(max_residual) * float(np.median(res[ok]))
     uv0 = p0.reshape(-1, 2)[ok].astype(np.float64)
     uv1 = p1.reshape(-1, 2)[ok].astype(np.float64)
     if H_1_0 is not None:
@@ -245,6 +258,7 @@ def image_correspondences(
     max_corners: int = 800,
     quality: float = 0.01,
     min_distance: float = 7.0,
+    max_residual: float | None = None,
 ) -> tuple[list[tuple[Array, Array] | None], list[str]]:
     """Per image pair: RANSAC-inlier correspondences or ``None``.
 
@@ -258,6 +272,8 @@ def image_correspondences(
         window, max_fb_px: Lucas–Kanade window and forward-backward threshold, pixels.
         threshold_px: RANSAC threshold on the essential matrix, pixels.
         max_corners, quality, min_distance: corner selection, see :func:`track_features`.
+        max_residual: optional cut on the Lucas–Kanade residual relative to the pair's
+            median, see :func:`track_features`.
 
     Returns:
         one ``(x0, x1)`` of normalised coordinates (or ``None`` when the pair failed) per
@@ -276,7 +292,7 @@ def image_correspondences(
         H = None if rotations is None else K @ np.asarray(rotations[i], float).T @ K_inv
         uv0, uv1 = track_features(grey[a], grey[b], H, window=window, max_fb_px=max_fb_px,
                                   max_corners=max_corners, quality=quality,
-                                  min_distance=min_distance)
+                                  min_distance=min_distance, max_residual=max_residual)
         try:
             out.append(normalised_inliers(uv0, uv1, camera, threshold_px))
         except InsufficientDataError as exc:
