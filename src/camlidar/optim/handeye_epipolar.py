@@ -904,21 +904,16 @@ def joint_discrete(
         sig = estimated(X, b)
     X, b, n2 = solve(X, b, sig, huber, max_evaluations)
     n_eval += n2
-    if not estimate_sigma:
-        # The pairs keep the relative weights sigma_px gives them; their common scale is
-        # the variance factor of the image distances, applied to the images' weights and
-        # the fit repeated. Scaling the whole covariance by it instead (as before) also
-        # scaled the fiducial rows, measurements of known noise: a sigma_px told 2.4x too
-        # large left the NEES at 20, one told 2x too small at 1.5.
-        sig = rescaled(X, b, sig)
-        X, b, n3 = solve(X, b, sig, huber, max_evaluations)
-        n_eval += n3
-    if estimate_sigma:
-        # Once more with the noise of the final residuals: the first estimate was taken
-        # with the wide Huber threshold, before the outliers lost their pull.
-        sig = estimated(X, b)
-        X, b, n3 = solve(X, b, sig, huber, max_evaluations)
-        n_eval += n3
+    # Once more with the image weights of the final residuals. With estimate_sigma, each
+    # pair's noise again: the first estimate was taken with the wide Huber threshold, before
+    # the outliers lost their pull. Without it the pairs keep the relative weights sigma_px
+    # gives them, and their common scale is the variance factor of the image distances.
+    # Scaling the whole covariance by that factor instead would also scale the fiducial
+    # rows, measurements of known noise: a sigma_px told 2.4x too large left the NEES at 20,
+    # one told 2x too small at 1.5.
+    sig = estimated(X, b) if estimate_sigma else rescaled(X, b, sig)
+    X, b, n3 = solve(X, b, sig, huber, max_evaluations)
+    n_eval += n3
     redundancy = (float("nan"), float("nan"))
     img_redundancy = float("nan")
     if (estimate_fiducial_sigma or estimate_image_scale) and max_evaluations > 0:
