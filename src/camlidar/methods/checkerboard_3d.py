@@ -206,7 +206,8 @@ def calibrate_checkerboard_3d(
     def residuals(xi: F64) -> F64:
         T = se3.se3_exp(xi) @ T0
         return np.concatenate(
-            [se3.transform_points(T, P) @ n - d for P, n, d in zip(pts, nc, dc, strict=True)]
+            [_plane_distance(se3.transform_points(T, P), n, d)
+             for P, n, d in zip(pts, nc, dc, strict=True)]
         )
 
     sol = least_squares(residuals, np.zeros(6), method="lm", x_scale=[0.01] * 3 + [0.01] * 3)
