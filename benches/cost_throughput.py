@@ -1,16 +1,28 @@
-"""Throughput of the full MI evaluation: fused numba kernels vs plain vectorised numpy.
+"""Throughput of the full MI evaluation: fused numba kernels vs two vectorised numpy versions.
 
 Full evaluation = transform + project + drop behind/outside + bilinear sample + soft-binned
-joint histogram + KDE smoothing + entropy (images as uint16 fixed point in grey-bin units,
-for the kernel and the numpy version alike), on real KITTI scans (drive 0005, both colour
+joint histogram + KDE smoothing + entropy, on real KITTI scans (drive 0005, both colour
 cameras; frames repeated to reach 10^6 / 10^7 points, every frame with its own image
 buffer). The cost is built by the targetless method's own ``make_cost`` with the ``mi``
 defaults at the finest level, and timed through ``HistogramCost.__call__``, the call the
-method's searches make; the plain numpy version is the same cost with ``use_numba=False``,
-measured in the same run. Points are those the method hands the kernel: the scans' points
-within 15 deg of the camera's view. BLAS is pinned to one thread. Also: 13 distinct
-candidates per pass (a central-difference gradient: the estimate and +-1 cm / +-0.1 deg along
-each axis) and whether memory grows with the number of evaluations. The machine is shared:
+method's searches make. Two numpy baselines, through the same points, timed in the same
+run:
+
+- "plain float numpy": the evaluation as written without the kernel in mind — float32
+  images in grey-bin units, one (3, 3) @ (3, N) product per pair with K folded in, float32
+  bilinear sampling, the soft vote as two ``np.bincount`` calls
+  (:func:`camlidar.costs.reference.joint_histogram_float`), then the library's
+  ``smooth_histogram`` and ``score``; the same statistic to the quantisation (checked here);
+- "fixed-point numpy": the same cost with ``use_numba=False``, the kernel's uint16
+  fixed-point arithmetic mirrored in numpy (integer bilinear weights, ``np.bincount``), the
+  bit-exact reference the tests hold the kernel to (asserted here too).
+
+Points are those the method hands the kernel: the scans' points within 15 deg of the
+camera's view. BLAS is pinned to one thread, and numpy's temporaries come from the heap
+(see ``_heap_temporaries``: otherwise the numpy versions' speed depends on what the process
+imported first). Also: 13 distinct candidates per pass (a central-difference gradient: the
+estimate and +-1 cm / +-0.1 deg along each axis) and whether memory grows with the number
+of evaluations. The machine is shared:
 each row carries the 1-minute load average before and after it. Wall time there is mostly
 waiting for a core, so the CPU time of this process per call (``time.process_time``) is the
 one-core reading — "M points per CPU-second" — and the one the targets are read against;
@@ -22,7 +34,8 @@ Quantisation: the kernel samples uint16 fixed-point images (2**-10 grey bin) wit
 weights rounded to 2**-8 pixel. At 10^5 points, along a sweep of each axis (+-5 cm,
 +-0.5 deg, 21 steps) the benchmark sets the statistic of these histograms beside that of a
 float32 image sampled in float32 (numpy, the same points and smoothing), and reports the
-largest difference and how far the peak of each sweep moves.
+largest difference and how far the peak of each sweep moves (the float side is the plain
+float numpy version's histogram).
 
     python benches/cost_throughput.py [--quick]
 """
@@ -30,6 +43,7 @@ largest difference and how far the peak of each sweep moves.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import os
 import platform
@@ -44,20 +58,29 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from _shared_data import DATA
-from camlidar.costs.reference import sample_points
+from camlidar.costs.reference import joint_histogram_float
 from camlidar.costs.scan_image_cost import (
     HistogramCost,
     PreparedPairs,
     local_contrast,
     prepare_pairs,
 )
-from camlidar.costs.statistics import score
+from camlidar.costs.statistics import score, silverman_bandwidth, smooth_histogram
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.geometry import se3
 from camlidar.io.kitti import read_kitti_raw
 from camlidar.methods.targetless import default_config, make_cost
 
 DRIVE = DATA / "kitti_raw_2011_09_26_drive_0005_deepak3994"
+BASELINES = {
+    "float_numpy": "plain float32 numpy: float images, K folded into one (3,3)@(3,N) product "
+    "per pair, float bilinear sampling, soft vote by np.bincount "
+    "(reference.joint_histogram_float), smooth_histogram + score; the same statistic to "
+    "the quantisation",
+    "fixed_numpy": "HistogramCost(use_numba=False): the kernel's uint16 fixed-point "
+    "arithmetic mirrored in numpy (integer bilinear weights, np.bincount); bit-exact "
+    "reference",
+}
 
 
 def _timed(fn, min_time: float) -> tuple[float, float]:  # type: ignore[no-untyped-def]
@@ -106,39 +129,45 @@ def _gradient_candidates(T: np.ndarray) -> np.ndarray:
     return np.stack(out)
 
 
-def _float_histograms(
-    cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: float, T: np.ndarray
-) -> np.ndarray:
-    """(M, bins, bins) soft histograms of ``cost``'s points from float32 images, in float32.
+class _PlainFloat:
+    """The full evaluation in plain float32 numpy, through the points of ``cost``.
 
-    The cost's grey images (local contrast, blur) in grey-bin units plus one, bilinear in
-    float32, the soft vote split at the float32 fraction: the statistic without the fixed
-    point, for comparison.
+    Images: the cost's grey images (local contrast, blur) in grey-bin units, float32,
+    made once. A call: the candidates' per-pair transforms, the soft-binned histogram of
+    every pair (:func:`joint_histogram_float`), the KDE smoothing (bandwidth fixed at the
+    first call, as the cost does) and the statistic — (M,) scores of (M, 4, 4) candidates.
     """
-    ny = cost.bins
-    imgs = []
-    for g in pairs.grey:
-        if float(cfg["contrast_px"]) > 0:
-            g = local_contrast(g, float(cfg["contrast_px"]))
-        if blur > 0:
-            g = cv2.GaussianBlur(g, (0, 0), blur)
-        imgs.append(np.asarray(g, dtype=np.float32) * np.float32(ny - 1) + np.float32(1.0))
-    Tp = pairs.pair_transforms(T)
-    P, xbin, starts = cost._P3.T, cost._xbin, cost._starts
-    out = np.zeros((Tp.shape[0], ny, ny))
-    top = np.nextafter(np.float32(ny), np.float32(0.0))
-    for m in range(Tp.shape[0]):
-        for k in range(pairs.n_pairs):
-            a, b = starts[k], starts[k + 1]
-            ok, _, _, g = sample_points(P[a:b], Tp[m, k], pairs.intr[k], imgs[k])
-            g = np.clip(g, np.float32(1.0), top)
-            j = g.astype(np.int64)
-            f = (g - j.astype(np.float32)).astype(np.float64)
-            row = xbin[a:b][ok].astype(np.int64) * ny
-            h = np.bincount(row + j - 1, weights=1.0 - f, minlength=ny * ny)
-            h += np.bincount(row + j, weights=f, minlength=ny * ny)
-            out[m] += h.reshape(ny, ny)
-    return out
+
+    def __init__(self, cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: float):
+        ny = cost.bins
+        self.imgs = []
+        for g in pairs.grey:
+            if float(cfg["contrast_px"]) > 0:
+                g = local_contrast(g, float(cfg["contrast_px"]))
+            if blur > 0:
+                g = cv2.GaussianBlur(g, (0, 0), blur)
+            self.imgs.append(np.ascontiguousarray(np.asarray(g, np.float32) * np.float32(ny - 1)))
+        self.cost, self.pairs = cost, pairs
+        self.bandwidth: tuple[float, float] | None = None
+
+    def histograms(self, T_rig_lidar: np.ndarray) -> np.ndarray:
+        c, ny = self.cost, self.cost.bins
+        Tp = self.pairs.pair_transforms(T_rig_lidar)
+        out = np.zeros((Tp.shape[0], ny, ny))
+        for m in range(Tp.shape[0]):
+            for k in range(self.pairs.n_pairs):
+                a, b = c._starts[k], c._starts[k + 1]
+                out[m] += joint_histogram_float(
+                    c._P3[:, a:b], c._xbin[a:b], Tp[m, k], self.pairs.intr[k], self.imgs[k],
+                    ny, ny, c.soft,
+                )  # fmt: skip
+        return out
+
+    def __call__(self, T_rig_lidar: np.ndarray) -> np.ndarray:
+        hist = self.histograms(T_rig_lidar)
+        if self.bandwidth is None:
+            self.bandwidth = silverman_bandwidth(hist[0])
+        return score(smooth_histogram(hist, self.bandwidth), self.cost.statistic)
 
 
 def _peak(ts: np.ndarray, s: np.ndarray) -> float:
@@ -148,8 +177,7 @@ def _peak(ts: np.ndarray, s: np.ndarray) -> float:
     return float(ts[i] + (0.5 * (s[i - 1] - s[i + 1]) / den if den != 0 else 0.0) * (ts[1] - ts[0]))
 
 
-def _quantisation(cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: float,
-                  T0: np.ndarray) -> list[dict]:
+def _quantisation(cost: HistogramCost, plain: _PlainFloat, T0: np.ndarray) -> list[dict]:
     """Per axis: max |statistic difference|, its share of the sweep's range, peak shift."""
     steps = np.r_[np.full(3, 0.05), np.full(3, np.radians(0.5))]
     ts = np.linspace(-1.0, 1.0, 21)
@@ -162,7 +190,7 @@ def _quantisation(cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: fl
             Ts.append(se3.se3_exp(xi) @ T0)
         T = np.stack(Ts)
         s_fix = score(cost.smoothed(cost.histograms(T)), cost.statistic)
-        s_flt = score(cost.smoothed(_float_histograms(cost, pairs, cfg, blur, T)), cost.statistic)
+        s_flt = score(cost.smoothed(plain.histograms(T)), cost.statistic)
         shift = (_peak(ts, s_fix) - _peak(ts, s_flt)) * steps[ax]
         rows.append({
             "axis": "xyz"[ax] if ax < 3 else ("roll", "pitch", "yaw")[ax - 3],
@@ -172,6 +200,29 @@ def _quantisation(cost: HistogramCost, pairs: PreparedPairs, cfg: dict, blur: fl
             "value": float(s_flt[10]),
         })
     return rows
+
+
+def _heap_temporaries() -> str:
+    """Serve numpy's temporaries from the heap (glibc), whatever ran in this process before.
+
+    A numpy version's temporaries here are 0.1-1 MB. With glibc's thresholds at their
+    start values (128 kB) each is a fresh ``mmap`` and its pages fault in again at every
+    evaluation: in a bare process (numpy only) the plain float version at 10^5 points ran
+    at about 31 M points per CPU-second with 1.8 million minor faults, against about 58
+    with the thresholds where glibc's own adaptive rule takes them once large blocks have
+    been freed (which importing this benchmark's libraries happens to do, so the state would
+    otherwise depend on the imports). Fixed here at those values: mmap threshold 32 MiB,
+    trim threshold 64 MiB. Only speed changes, no result.
+    """
+    if not sys.platform.startswith("linux"):
+        return "default"
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return "default"
+    libc.mallopt(-3, 1 << 25)  # M_MMAP_THRESHOLD
+    libc.mallopt(-1, 1 << 26)  # M_TRIM_THRESHOLD
+    return "glibc mmap threshold 32 MiB, trim threshold 64 MiB"
 
 
 def _load() -> float:
@@ -190,6 +241,8 @@ def main() -> int:
     if not DRIVE.is_dir():
         print(f"real data missing: {DRIVE}")
         return 1
+    allocator = _heap_temporaries()
+    print(f"allocator: {allocator}")
     load_start = _load()
     base = read_kitti_raw(DRIVE, {"cameras": "2,3"})
     cfg = default_config("mi")
@@ -202,7 +255,7 @@ def main() -> int:
             pairs = prepare_pairs(obs, obs.nominal, fov_margin_deg=float(cfg["fov_margin_deg"]))
             fused = make_cost("mi", pairs, cfg, blur)
             assert isinstance(fused, HistogramCost) and fused.use_numba
-            plain = HistogramCost(
+            fixed = HistogramCost(
                 pairs,
                 "mi",
                 bins=int(cfg["bins"]),
@@ -212,19 +265,26 @@ def main() -> int:
                 use_numba=False,
                 contrast_px=float(cfg["contrast_px"]),
             )
+            plain = _PlainFloat(fused, pairs, cfg, blur)
             T1 = obs.nominal[None]
             T13 = _gradient_candidates(obs.nominal)
             npts = fused.n_points
+            few = 1.0 if n < 10**7 else 0.1  # the numpy versions take 0.3-0.5 s a call at 10^7
             load0 = _load()
             t_f, c_f = _timed(lambda c=fused, T=T1: c(T), 1.0)
-            t_p, c_p = _timed(lambda c=plain, T=T1: c(T), 1.0 if n < 10**7 else 0.1)
+            t_x, c_x = _timed(lambda c=fixed, T=T1: c(T), few)
+            t_p, c_p = _timed(lambda c=plain, T=T1: c(T), few)
             t_13, c_13 = _timed(lambda c=fused, T=T13: c(T), 1.0)
             _, c_h = _timed(lambda c=fused, T=T1: c.histograms(T), 1.0)
             load1 = _load()
-            # Same histograms bit for bit, same statistic to rounding.
+            # The fixed-point mirror: same histograms bit for bit, same statistic to
+            # rounding. The plain float version: the same statistic to the quantisation.
             Tc = T13 if n < 10**7 else T13[:2]
-            assert np.array_equal(fused.histograms(Tc), plain.histograms(Tc))
-            assert np.max(np.abs(fused(Tc) - plain(Tc))) < 1e-9
+            s_fused = fused(Tc)
+            assert np.array_equal(fused.histograms(Tc), fixed.histograms(Tc))
+            assert np.max(np.abs(s_fused - fixed(Tc))) < 1e-9
+            d_plain = float(np.max(np.abs(s_fused - plain(Tc))))
+            assert d_plain < 1e-3 * float(np.min(np.abs(s_fused))), d_plain
             rows.append(
                 {
                     "points": npts,
@@ -233,22 +293,29 @@ def main() -> int:
                     "load_before": load0,
                     "load_after": load1,
                     "fused_eval_s": t_f,
-                    "numpy_eval_s": t_p,
+                    "float_numpy_eval_s": t_p,
+                    "fixed_numpy_eval_s": t_x,
                     "fused_Mpts_s": npts / t_f / 1e6,
-                    "numpy_Mpts_s": npts / t_p / 1e6,
-                    "speedup": t_p / t_f,
+                    "float_numpy_Mpts_s": npts / t_p / 1e6,
+                    "fixed_numpy_Mpts_s": npts / t_x / 1e6,
+                    "speedup_vs_float_numpy": t_p / t_f,
+                    "speedup_vs_fixed_numpy": t_x / t_f,
                     "13_candidates_eval_s": t_13,
                     "13_candidates_Mpt_cand_s": 13 * npts / t_13 / 1e6,
                     "cpu_fused_Mpts_s": npts / c_f / 1e6,
-                    "cpu_numpy_Mpts_s": npts / c_p / 1e6,
-                    "cpu_speedup": c_p / c_f,
+                    "cpu_float_numpy_Mpts_s": npts / c_p / 1e6,
+                    "cpu_fixed_numpy_Mpts_s": npts / c_x / 1e6,
+                    "cpu_speedup_vs_float_numpy": c_p / c_f,
+                    "cpu_speedup_vs_fixed_numpy": c_x / c_f,
                     "cpu_13_candidates_Mpt_cand_s": 13 * npts / c_13 / 1e6,
                     "cpu_histogram_only_Mpts_s": npts / c_h / 1e6,
+                    "mi_at_nominal": float(s_fused[0]),
+                    "float_numpy_vs_fused_max_abs_diff": d_plain,
                 }
             )
             print(f"  measured {npts:,} points (load {load0:.2f} -> {load1:.2f})", flush=True)
             if n == sizes[0]:
-                quant = _quantisation(fused, pairs, cfg, blur, obs.nominal)
+                quant = _quantisation(fused, plain, obs.nominal)
         # Memory: RSS after many evaluations vs after a few.
         obs, _ = _obs_with_points(base, 10**6)
         cost = make_cost("mi", prepare_pairs(obs, obs.nominal), cfg, blur)
@@ -259,34 +326,43 @@ def main() -> int:
         for _ in range(200):
             cost(T13)
         rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    hdr = (
-        f"{'points':>11} {'load':>11} {'fused eval':>11} {'numpy eval':>11} {'fused Mpt/s':>12} "
-        f"{'numpy Mpt/s':>12} {'speedup':>8} {'13-cand eval':>13} {'13-cand Mpt*c/s':>16}"
+    print(
+        "baselines, timed in the same run through the same points: float numpy = plain float32 "
+        "numpy (what one writes\n  without the kernel; the same statistic to the "
+        "quantisation); fixed numpy = the kernel's fixed-point\n  arithmetic mirrored in "
+        "numpy (the bit-exact reference)"
     )
     print("wall clock:")
-    print(hdr)
+    print(
+        f"{'points':>11} {'load':>11} {'fused eval':>11} {'float np eval':>14} "
+        f"{'fixed np eval':>14} {'fused Mpt/s':>12} {'13-cand eval':>13} {'13-cand Mpt*c/s':>16}"
+    )
     for r in rows:
         load = f"{r['load_before']:.2f}-{r['load_after']:.2f}"
         print(
             f"{r['points']:>11,} {load:>11} {r['fused_eval_s'] * 1e3:>9.2f}ms "
-            f"{r['numpy_eval_s'] * 1e3:>9.1f}ms "
-            f"{r['fused_Mpts_s']:>12.1f} {r['numpy_Mpts_s']:>12.1f} {r['speedup']:>7.1f}x "
+            f"{r['float_numpy_eval_s'] * 1e3:>12.1f}ms {r['fixed_numpy_eval_s'] * 1e3:>12.1f}ms "
+            f"{r['fused_Mpts_s']:>12.1f} "
             f"{r['13_candidates_eval_s'] * 1e3:>11.2f}ms {r['13_candidates_Mpt_cand_s']:>16.1f}"
         )
     print("CPU time of this process, per CPU-second (the one-core reading):")
     print(
-        f"{'points':>11} {'fused Mpt/s':>12} {'numpy Mpt/s':>12} {'speedup':>8} "
-        f"{'13-cand Mpt*c/s':>16} {'histogram only Mpt/s':>21}"
+        f"{'points':>11} {'fused Mpt/s':>12} {'float np Mpt/s':>15} {'x float':>8} "
+        f"{'fixed np Mpt/s':>15} {'x fixed':>8} {'13-cand Mpt*c/s':>16} "
+        f"{'histogram only Mpt/s':>21} {'|mi float-fused|':>17}"
     )
     for r in rows:
         print(
-            f"{r['points']:>11,} {r['cpu_fused_Mpts_s']:>12.1f} {r['cpu_numpy_Mpts_s']:>12.1f} "
-            f"{r['cpu_speedup']:>7.1f}x {r['cpu_13_candidates_Mpt_cand_s']:>16.1f} "
-            f"{r['cpu_histogram_only_Mpts_s']:>21.1f}"
+            f"{r['points']:>11,} {r['cpu_fused_Mpts_s']:>12.1f} "
+            f"{r['cpu_float_numpy_Mpts_s']:>15.1f} {r['cpu_speedup_vs_float_numpy']:>7.1f}x "
+            f"{r['cpu_fixed_numpy_Mpts_s']:>15.1f} {r['cpu_speedup_vs_fixed_numpy']:>7.1f}x "
+            f"{r['cpu_13_candidates_Mpt_cand_s']:>16.1f} "
+            f"{r['cpu_histogram_only_Mpts_s']:>21.1f} "
+            f"{r['float_numpy_vs_fused_max_abs_diff']:>17.2e}"
         )
     print(
-        f"quantisation ({rows[0]['points']:,} points, mi): fixed-point image vs float32 image, "
-        "sweeps of +-5 cm / +-0.5 deg"
+        f"quantisation ({rows[0]['points']:,} points, mi): the kernel's fixed-point histogram "
+        "vs the plain float numpy one,\n  same smoothing; sweeps of +-5 cm / +-0.5 deg"
     )
     print(f"{'axis':>6} {'mi':>10} {'max |diff|':>11} {'of range':>9} {'peak shift':>16}")
     for q in quant:
@@ -301,8 +377,8 @@ def main() -> int:
     out.mkdir(exist_ok=True)
     (out / "cost_throughput.json").write_text(
         json.dumps(
-            {"rows": rows, "quantisation": quant, "rss_growth_kb": rss1 - rss0,
-             "quick": args.quick},
+            {"baselines": BASELINES, "allocator": allocator, "rows": rows, "quantisation": quant,
+             "rss_growth_kb": rss1 - rss0, "quick": args.quick},
             indent=1,
         )
     )

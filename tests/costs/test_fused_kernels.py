@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from camlidar.costs import projection_kernel as pk
-from camlidar.costs.reference import fixed_point_samples, joint_histogram_numpy, sample_points
+from camlidar.costs.reference import (
+    fixed_point_samples,
+    joint_histogram_float,
+    joint_histogram_numpy,
+    sample_points,
+)
 from camlidar.costs.statistics import (
     gaussian_kernel_weights,
     score,
@@ -108,6 +113,66 @@ def test_kernel_bit_equal_for_other_fraction_widths(ny: int) -> None:
                 assert np.array_equal(hist[m], ref)
 
 
+def test_several_candidates_vote_as_one_candidate_each() -> None:
+    # Several candidates take another stage 2 (vector gathers where the CPU has them) than
+    # one: every candidate's histogram must be the one it gets alone, bit for bit — for
+    # each fixed-point width, soft and hard, an odd image width (unaligned pixel pairs up to
+    # the last pixel) and point counts that leave partial 16-point blocks.
+    rng = np.random.default_rng(13)
+    sizes = [2048 + 2048 + 37, 5]
+    n = sum(sizes)
+    P = np.c_[rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(-1, 8, n)]
+    P3 = np.ascontiguousarray(P.T.astype(np.float32))
+    starts = np.r_[0, np.cumsum(sizes)].astype(np.int64)
+    wh = np.array([[41, 31], [40, 30]], dtype=np.int64)
+    intr = np.array([[12.0, 12.0, 20.5, 15.5], [12.0, 12.0, 20.0, 15.0]], dtype=np.float32)
+    T = np.stack(
+        [[se3.se3_exp(rng.normal(0, 0.05, 6))[:3] for _ in range(2)] for _ in range(5)]
+    ).astype(np.float32)
+    for ny in (16, 100, 300):
+        xb = rng.integers(0, 8, n).astype(np.uint8)
+        imgs = [pk.quantise_image(rng.uniform(0, 1, (h, w)).astype(np.float32), ny)
+                for w, h in wh]
+        flat = np.concatenate([im.reshape(-1) for im in imgs])
+        off = np.array([0, imgs[0].size], dtype=np.int64)
+        for soft in (True, False):
+            many = np.zeros((5, 8, ny))
+            pk.scan_histogram_kernel(P3, xb, starts, T, intr, flat, off, wh, soft, many)
+            assert many[0].sum() > 2000
+            for m in range(5):
+                one = np.zeros((1, 8, ny))
+                pk.scan_histogram_kernel(P3, xb, starts, T[m : m + 1], intr, flat, off, wh,
+                                         soft, one)
+                assert np.array_equal(many[m], one[0])
+
+
+def test_non_finite_candidate_gets_no_votes_and_leaves_the_others_alone() -> None:
+    # A NaN or infinite candidate (e.g. from a diverged search) must not read outside the
+    # image in any stage 2: none of its points vote, and the other candidates are unchanged.
+    rng = np.random.default_rng(17)
+    n = 3000
+    P3 = np.ascontiguousarray(
+        np.c_[rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(1, 8, n)].T
+    ).astype(np.float32)
+    starts = np.array([0, n], dtype=np.int64)
+    wh = np.array([[41, 31]], dtype=np.int64)
+    intr = np.array([[12.0, 12.0, 20.5, 15.5]], dtype=np.float32)
+    img = pk.quantise_image(rng.uniform(0, 1, (31, 41)).astype(np.float32), 32).reshape(-1)
+    off = np.zeros(1, dtype=np.int64)
+    xb = rng.integers(0, 8, n).astype(np.uint8)
+    T = np.stack([[np.eye(4)[:3]]] * 3).astype(np.float32)
+    T[1, 0, 0, 3] = np.nan
+    T[2, 0, 0, 3] = np.inf  # every point at u = inf
+    for soft in (True, False):
+        many = np.zeros((3, 8, 32))
+        pk.scan_histogram_kernel(P3, xb, starts, T, intr, img, off, wh, soft, many)
+        one = np.zeros((1, 8, 32))
+        pk.scan_histogram_kernel(P3, xb, starts, T[:1], intr, img, off, wh, soft, one)
+        assert one[0].sum() > 1000
+        assert np.array_equal(many[0], one[0])
+        assert many[1].sum() == 0.0 and many[2].sum() == 0.0
+
+
 @pytest.mark.parametrize("statistic", ["mi", "chi2", "nid"])
 def test_statistic_kernel_matches_numpy(statistic: str) -> None:
     rng = np.random.default_rng(3)
@@ -184,3 +249,43 @@ def test_quantised_image_and_fixed_point_samples() -> None:
         # Weight rounding moves the sample by at most 2**-9 px along each axis.
         slope = (ny - 1) * 2.0  # bins per pixel: bounds the image's steepest step
         assert np.max(np.abs(g / 2.0 ** (k + 16) - gf)) <= slope * 2.0**-8 + 1e-3
+
+
+def test_plain_float_histogram_is_the_fixed_point_statistic() -> None:
+    # The float32 baseline (no fixed point) against the kernel's reference on a smooth image
+    # with reflectivity that follows it: the same votes, histograms that differ by the
+    # quantisation only (2**-11 bin image step, 2**-9 px weight step), and the same smoothed
+    # MI to 1e-5 of its value.
+    rng = np.random.default_rng(21)
+    ny, nx, n = 64, 32, 60_000
+    H, W = 120, 160
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    grey = 0.5 + 0.3 * np.sin(xx / 9.0) * np.cos(yy / 13.0) + 0.15 * np.sin((xx + yy) / 23.0)
+    grey = grey.astype(np.float32)
+    P = np.c_[rng.uniform(-4, 4, n), rng.uniform(-3, 3, n), rng.uniform(2, 10, n)]
+    P = P.astype(np.float32)
+    intr = np.array([80.0, 80.0, 80.0, 60.0], dtype=np.float32)
+    T = se3.se3_exp(np.array([0.02, -0.01, 0.03, 0.01, -0.02, 0.015]))[:3].astype(np.float32)
+    # Reflectivity: the grey value where the point projects, plus noise (MI well above 0).
+    T4 = np.eye(4)
+    T4[:3] = T
+    Pc = se3.transform_points(T4, P.astype(np.float64))
+    u = np.clip(80.0 * Pc[:, 0] / Pc[:, 2] + 80.0, 0, W - 1).astype(int)
+    v = np.clip(80.0 * Pc[:, 1] / Pc[:, 2] + 60.0, 0, H - 1).astype(int)
+    xb = np.clip((grey[v, u] + rng.normal(0, 0.1, n)) * nx, 0, nx - 1).astype(np.uint8)
+    img_q = pk.quantise_image(grey, ny)
+    img_f = grey * np.float32(ny - 1)
+    P3 = np.ascontiguousarray(P.T)
+    for soft in (True, False):
+        hq = joint_histogram_numpy(P, xb, T, intr, img_q, nx, ny, soft)
+        hf = joint_histogram_float(P3, xb, T, intr, img_f, nx, ny, soft)
+        total = hq.sum()
+        assert total > 50_000 and abs(hf.sum() - total) <= 2.0
+        l1 = float(np.abs(hf - hq).sum())
+        # Soft: 2e-4 of the mass measured (a sample 0.05 px off would move about 0.1 a
+        # vote); hard: only samples within the quantisation of a bin boundary change bin.
+        assert l1 <= (1e-3 if soft else 1e-2) * total
+        bw = silverman_bandwidth(hq)
+        mq = score(smooth_histogram(hq, bw), "mi")
+        mf = score(smooth_histogram(hf, bw), "mi")
+        assert mq > 0.5 and abs(mf - mq) <= 1e-5 * mq

@@ -16,12 +16,20 @@ Per chunk and candidate, two stages:
 1. projection (branch-free, vectorised by the compiler; for several candidates 512-bit
    vectors where the CPU has them): pixel index, bilinear weights and histogram row of
    every point, row -1 for points that do not vote, into the four rows of one int32 buffer;
-2. gather and vote (scalar, integer only): the bilinear sample, the soft bin, one integer
-   add. The image lines of points a little ahead are prefetched into L2 (the images do not
+2. gather and vote (integer only): the bilinear sample, the soft bin, one integer add.
+   The image lines of points a little ahead are prefetched into L2 (the images do not
    all fit in cache; an L2 hint measured faster than an L1 hint, which competes with the
-   histogram and the stage-1 buffers for L1). This loop is bound by its instruction count
-   (about 30 a voting point), so it reads the four rows from one pointer and is compiled
-   once per fixed-point width, with the shift and mask as constants.
+   histogram and the stage-1 buffers for L1). As one scalar loop (one candidate) it is
+   bound by its instruction count (about 30 a voting point), so it reads the four rows
+   from one pointer and is compiled once per fixed-point width, with the shift and mask as
+   constants. For several candidates, on CPUs with AVX-512, it runs in three steps
+   instead: AVX-512 gathers fetch the pixel pairs of 16 points at a time (one unaligned
+   32-bit read a lane gives two neighbouring uint16 pixels, so two gathers cover the four
+   bilinear neighbours), a vectorised loop turns them into cells and fractions, and a
+   scalar loop of integer adds votes (the histogram pass 10-18 % faster for 13
+   candidates; for one candidate the gathers were 7-9 % faster with the images in cache
+   but 7-14 % slower with 10^7 points streaming from memory, so that path stays scalar).
+   The same integers, so the same votes.
 
 Fixed point, and why the histogram is exact: an image value is an integer ``I`` in units
 of ``2**-k`` grey bin (``k`` = :func:`image_frac_bits`, 10 for up to 64 bins, so 1/1024 of a
@@ -181,6 +189,94 @@ def _wide_vectors_intrinsic(typingctx: Any) -> Any:
 _wide_vectors = cast("Callable[[], None]", _wide_vectors_intrinsic)
 
 
+def _target_has_avx512(context: Any) -> bool:
+    """Whether numba compiles for a CPU with AVX-512 (its target features, else the host's)."""
+    feats = getattr(context.codegen(), "_tm_features", None)
+    if not isinstance(feats, str):
+        from llvmlite import binding
+
+        feats = binding.get_host_cpu_features().flatten()
+    return "+avx512f" in feats.split(",")
+
+
+@intrinsic
+def _vector_gathers_intrinsic(typingctx: Any) -> Any:
+    """True (a compile-time constant) where the 16-lane pixel gathers are hardware gathers."""
+    sig = types.boolean()
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return ir.Constant(ir.IntType(1), int(_target_has_avx512(context)))
+
+    return sig, codegen
+
+
+# As seen from compiled code: _vector_gathers() -> bool.
+_vector_gathers = cast("Callable[[], bool]", _vector_gathers_intrinsic)
+
+
+@intrinsic
+def _gather_pixel_pairs_intrinsic(typingctx: Any, im: Any, buf: Any, r: Any, W: Any,
+                                  P1: Any) -> Any:
+    """For the 16 points r..r+15 of a chunk: the pixel pairs of both bilinear rows.
+
+    ``buf[r + i]`` holds a pixel index q (row Q of the stage-1 buffer); the 32 bits at
+    ``im[q]`` (pixels q and q + 1, little-endian) replace it, and those at ``im[q + W]``
+    (the row below) go to ``P1[r + i]``. Every q must lie in [0, W * H - W - 1). With AVX-512
+    two 16-lane dword gathers (scale 2: one unaligned 32-bit read per lane), else 32 scalar
+    reads; the same values either way (little-endian: pixel q in the low half).
+    """
+    sig = types.void(im, buf, r, W, P1)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i32 = ir.IntType(32)
+        v16 = ir.VectorType(i32, 16)
+        i8p = ir.IntType(8).as_pointer()
+        imty, bty, _, _, pty = signature.args
+        ima = context.make_array(imty)(context, builder, args[0])
+        ba = context.make_array(bty)(context, builder, args[1])
+        pa = context.make_array(pty)(context, builder, args[4])
+        qp = cgutils.get_item_pointer(context, builder, bty, ba, [args[2]], wraparound=False,
+                                      boundscheck=False)
+        pp = cgutils.get_item_pointer(context, builder, pty, pa, [args[2]], wraparound=False,
+                                      boundscheck=False)
+        w32 = builder.trunc(args[3], i32)
+        base = builder.bitcast(ima.data, i8p)
+        if _target_has_avx512(context):
+            qv = builder.load(builder.bitcast(qp, v16.as_pointer()), align=4)
+            wv = builder.insert_element(ir.Constant(v16, ir.Undefined), w32, ir.Constant(i32, 0))
+            wv = builder.shuffle_vector(wv, ir.Constant(v16, ir.Undefined),
+                                        ir.Constant(v16, [0] * 16))
+            fnty = ir.FunctionType(v16, [v16, i8p, v16, ir.IntType(16), i32])
+            fn = cgutils.get_or_insert_function(builder.module, fnty,
+                                                "llvm.x86.avx512.gather.dpi.512")
+            zero = ir.Constant(v16, [0] * 16)
+            every = ir.Constant(ir.IntType(16), -1)
+            scale = ir.Constant(i32, 2)  # bytes per index step: uint16 pixels
+            top = builder.call(fn, [zero, base, qv, every, scale])
+            below = builder.call(fn, [zero, base, builder.add(qv, wv), every, scale])
+            builder.store(top, builder.bitcast(qp, v16.as_pointer()), align=4)
+            builder.store(below, builder.bitcast(pp, v16.as_pointer()), align=4)
+        else:
+            two = ir.Constant(i32, 2)
+            for i in range(16):
+                qi_p = builder.gep(qp, [ir.Constant(i32, i)])
+                pi_p = builder.gep(pp, [ir.Constant(i32, i)])
+                q = builder.load(qi_p)
+                for pix, dst in ((q, qi_p), (builder.add(q, w32), pi_p)):
+                    off = builder.sext(builder.mul(pix, two), ir.IntType(64))
+                    src = builder.bitcast(builder.gep(base, [off]), i32.as_pointer())
+                    val = builder.load(src, align=2)
+                    builder.store(val, builder.bitcast(dst, i32.as_pointer()))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# As seen from compiled code: _gather_pixel_pairs(im, buf, r, W, P1).
+_gather_pixel_pairs = cast("Callable[[Any, Any, Any, Any, Any], None]",
+                           _gather_pixel_pairs_intrinsic)
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=_FM, inline="always")
 def _project_chunk(
     X: NDArray[np.float32],
@@ -247,7 +343,9 @@ def _project_chunk(
         # Rounded (not truncated) weights: no bias of half a weight step in the position.
         A[r] = np.int32((uc - np.float32(u0)) * wscale + half)
         B[r] = np.int32((vc - np.float32(v0)) * wscale + half)
-        Q[r] = v0 * w32 + u0
+        # Pixel 0 for points that do not vote: the gathered stage 2 reads every point's
+        # pixels, and a non-finite candidate would give u0, v0 from a NaN conversion.
+        Q[r] = v0 * w32 + u0 if ok else np.int32(0)
         R[r] = np.int32(xb[r]) * ny32 if ok else np.int32(-1)
 
 
@@ -354,6 +452,124 @@ def _vote_chunk_any(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int3
     _vote_loop(im, W, n, buf, soft, ahead, fb, acc)
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _pair_sample(p0: np.uint32, p1: np.uint32, a: np.int32, b: np.int32) -> np.uint32:
+    """The bilinear sample of :func:`_vote_point` from two pixel pairs, in 32 bits.
+
+    ``g0``, ``g1`` are below 2**24 in magnitude and ``g`` < 2**32 (``(ny - 1) 2**k`` <=
+    65535; so is ``g`` plus half a bin), so the unsigned 32-bit ``g``, exact modulo 2**32,
+    is exact.
+    """
+    lo16 = np.uint32(0xFFFF)
+    sixteen = np.uint32(16)
+    wb = np.int32(WEIGHT_BITS)
+    i00 = np.int32(p0 & lo16)
+    i01 = np.int32(p0 >> sixteen)
+    i10 = np.int32(p1 & lo16)
+    i11 = np.int32(p1 >> sixteen)
+    g0 = np.int32((i00 << wb) + (i01 - i00) * a)
+    g1 = np.int32((i10 << wb) + (i11 - i10) * a)
+    return np.uint32(np.uint32(g0) * np.uint32(1 << wb) + np.uint32(g1 - g0) * np.uint32(b))
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _votes_from_pairs(n: int, buf: NDArray[np.int32], P1: NDArray[np.uint32], soft: bool,
+                      fb: int) -> None:
+    """Stage 2b: each point's vote from its gathered pixel pairs (vectorised, no branches).
+
+    In: row Q of ``buf`` holds the top pixel pair (``_gather_pixel_pairs``), ``P1`` the
+    bottom one, rows A, B, R the weights and histogram row. Out: row R the cell (row plus
+    lower or nearest bin; -1 where the point does not vote), row A the soft-vote fraction.
+    """
+    shift = np.uint32(fb)
+    minus = np.int32(-1)
+    if soft:
+        low_mask = np.uint32((1 << fb) - 1)
+        for r in range(n):
+            row = buf[_OFF_R + r]
+            g = _pair_sample(np.uint32(buf[r]), P1[r], buf[_OFF_A + r], buf[_OFF_B + r])
+            buf[_OFF_A + r] = np.int32(g & low_mask)
+            buf[_OFF_R + r] = row + np.int32(g >> shift) if row >= 0 else minus
+    else:
+        half = np.uint32(1 << (fb - 1))
+        for r in range(n):
+            row = buf[_OFF_R + r]
+            g = _pair_sample(np.uint32(buf[r]), P1[r], buf[_OFF_A + r], buf[_OFF_B + r])
+            buf[_OFF_R + r] = row + np.int32((g + half) >> shift) if row >= 0 else minus
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _add_votes(n: int, buf: NDArray[np.int32], soft: bool, acc: NDArray[np.int64]) -> None:
+    """Stage 2c: the packed votes of :func:`_votes_from_pairs` into ``acc`` (scalar)."""
+    if soft:
+        for r in range(n):
+            c = buf[_OFF_R + r]
+            if c >= 0:
+                acc[np.uint64(c)] += _COUNT_ONE + np.int64(np.uint32(buf[_OFF_A + r]))
+    else:
+        for r in range(n):
+            c = buf[_OFF_R + r]
+            if c >= 0:
+                acc[np.uint64(c)] += _COUNT_ONE
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _vote_gathered(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                   P1: NDArray[np.uint32], soft: bool, ahead: int, fb: int,
+                   acc: NDArray[np.int64]) -> None:
+    """Stage 2 for the ``n`` points of a chunk through vector gathers (the votes of
+    :func:`_vote_loop`): the pixel pairs 16 points at a time, the votes vectorised, then a
+    short scalar loop of integer adds. ``ahead`` > 0 prefetches image lines as there.
+    Overwrites rows Q, A and R of ``buf``; ``P1`` holds at least n + 15 entries.
+    """
+    _wide_vectors()
+    n16 = (n + 15) & ~15
+    for r in range(n, n16):
+        buf[r] = 0  # the last block's spare lanes read pixels 0, 1 and W, W + 1
+    ww = np.uint64(W)
+    one_u = np.uint64(1)
+    for r in range(0, n16, 16):
+        if ahead > 0:
+            for i in range(16):
+                qa = np.uint64(buf[r + i + ahead])
+                _prefetch(im, qa)
+                _prefetch(im, qa + ww + one_u)
+        _gather_pixel_pairs(im, buf, r, W, P1)
+    _votes_from_pairs(n, buf, P1, soft, fb)
+    _add_votes(n, buf, soft, acc)
+
+
+# Like the scalar stage 2, compiled once per fraction width (constant shifts and masks keep
+# the vectorised vote in 32-bit lanes).
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _gathered_fb26(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                   P1: NDArray[np.uint32], soft: bool, ahead: int,
+                   acc: NDArray[np.int64]) -> None:
+    _vote_gathered(im, W, n, buf, P1, soft, ahead, 26, acc)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _gathered_fb25(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                   P1: NDArray[np.uint32], soft: bool, ahead: int,
+                   acc: NDArray[np.int64]) -> None:
+    _vote_gathered(im, W, n, buf, P1, soft, ahead, 25, acc)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _gathered_fb24(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                   P1: NDArray[np.uint32], soft: bool, ahead: int,
+                   acc: NDArray[np.int64]) -> None:
+    _vote_gathered(im, W, n, buf, P1, soft, ahead, 24, acc)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _gathered_any(im: NDArray[np.uint16], W: int, n: int, buf: NDArray[np.int32],
+                  P1: NDArray[np.uint32], soft: bool, ahead: int, fb: int,
+                  acc: NDArray[np.int64]) -> None:
+    """Gathered stage 2 for any other fb (more than 256 grey bins)."""
+    _vote_gathered(im, W, n, buf, P1, soft, ahead, fb, acc)
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _flush(acc: NDArray[np.int64], ny: int, fb: int, hist: NDArray[np.float64]) -> None:
     """Add packed votes ``acc`` (nx * ny,) into ``hist`` (nx, ny) and clear them.
@@ -421,7 +637,7 @@ def _scan_many(
     hist: NDArray[np.float64],
 ) -> None:
     _wide_vectors()
-    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, _vector_gathers())
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -437,7 +653,7 @@ def _scan_one(
     soft: bool,
     hist: NDArray[np.float64],
 ) -> None:
-    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, False)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -452,8 +668,13 @@ def _scan_body(
     img_wh: NDArray[np.int64],
     soft: bool,
     hist: NDArray[np.float64],
+    gathered: bool,
 ) -> None:
-    """The body of :func:`scan_histogram_kernel` (inlined into each compiled version)."""
+    """The body of :func:`scan_histogram_kernel` (inlined into each compiled version).
+
+    ``gathered``: stage 2 through vector gathers (:func:`_vote_gathered`) rather than
+    the scalar loop; the same votes.
+    """
     M = T.shape[0]
     ny = hist.shape[2]
     fb = image_frac_bits(ny) + 2 * WEIGHT_BITS
@@ -463,6 +684,7 @@ def _scan_body(
     # reads past the chunk without a bounds test (stale entries there are pixel indices
     # too, and a prefetch never faults).
     buf = np.zeros(4 * _ROW, dtype=np.int32)
+    P1 = np.zeros(_CHUNK + 16, dtype=np.uint32)  # bottom pixel pairs (gathered stage 2)
     Q = buf[:_OFF_A]
     A = buf[_OFF_A:_OFF_B]
     B = buf[_OFF_B:_OFF_R]
@@ -493,7 +715,16 @@ def _scan_body(
                     fx, fy, cx, cy, W, H, ny, Q, A, B, R,
                 )  # fmt: skip
                 ahead = _AHEAD if m == 0 else 0
-                if fb == 26:
+                if gathered:
+                    if fb == 26:
+                        _gathered_fb26(im, W, n, buf, P1, soft, ahead, acc[m])
+                    elif fb == 25:
+                        _gathered_fb25(im, W, n, buf, P1, soft, ahead, acc[m])
+                    elif fb == 24:
+                        _gathered_fb24(im, W, n, buf, P1, soft, ahead, acc[m])
+                    else:
+                        _gathered_any(im, W, n, buf, P1, soft, ahead, fb, acc[m])
+                elif fb == 26:
                     _vote_chunk_fb26(im, W, n, buf, soft, ahead, acc[m])
                 elif fb == 25:
                     _vote_chunk_fb25(im, W, n, buf, soft, ahead, acc[m])

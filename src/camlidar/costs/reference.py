@@ -7,6 +7,11 @@ bilinear weights integers, so every sample is an exact integer in units of ``2**
 every soft vote an exact multiple of ``2**-fb``, and the float64 sums do not depend on the
 order of the additions: ``np.bincount`` here and the kernel's packed integer votes give the
 same bits.
+
+:func:`joint_histogram_float` is the other baseline: the same histogram as one would write
+it without the kernel in mind — float32 image, float32 projection and bilinear weights, no
+fixed point — which agrees with the kernel's to the quantisation (a 2**-11 bin image step,
+a 2**-9 pixel weight step), not to the bit.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from camlidar.costs.projection_kernel import WEIGHT_BITS, ZMIN, image_frac_bits
 __all__ = [
     "edge_sums_numpy",
     "fixed_point_samples",
+    "joint_histogram_float",
     "joint_histogram_numpy",
     "nearest_bin",
     "sample_points",
@@ -160,6 +166,76 @@ def joint_histogram_numpy(
     else:
         counts = np.bincount(row + nearest_bin(g, ny), minlength=nx * ny)
         hist = counts.astype(np.float64)
+    return hist.reshape(nx, ny)
+
+
+def joint_histogram_float(
+    P3: NDArray[np.float32],
+    xbin: NDArray[np.uint8],
+    T_cam_lidar: NDArray[np.float32],
+    intr: NDArray[np.float32],
+    img: NDArray[np.float32],
+    nx: int,
+    ny: int,
+    soft: bool = True,
+) -> NDArray[np.float64]:
+    """(nx, ny) joint histogram of one scan–image pair, in plain float32 (no fixed point).
+
+    Args:
+        P3: (3, N) float32 points in the lidar frame, x, y, z rows.
+        xbin: (N,) reflectivity bins in [0, nx).
+        T_cam_lidar: (3, 4) float32 rows of the candidate transform.
+        intr: (4,) float32 fx, fy, cx, cy.
+        img: (H, W) float32 grey image in grey-bin units, [0, ny - 1].
+        soft: split each vote linearly between the two grey bins around the bilinear
+            sample ``g`` (1 - f to bin floor(g), f to the next; the top value wholly to the
+            top bin); otherwise vote into the nearest bin.
+
+    The statistic of :func:`joint_histogram_numpy` and the kernel, with the float sample in
+    place of the fixed-point one: points with z <= ``ZMIN`` or outside [0, W - 1) x
+    [0, H - 1) do not vote. The pixel coordinates come from one (3, 3) @ (3, N) product
+    with ``K`` folded into the transform (BLAS: call it with BLAS limited to one thread).
+    """
+    fx, fy, cx, cy = (np.float32(c) for c in intr)
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float32)
+    KT = K @ np.asarray(T_cam_lidar, dtype=np.float32)
+    C = KT[:, :3] @ P3
+    C += KT[:, 3:4]
+    uz, vz, z = C
+    front = z > ZMIN
+    np.copyto(z, np.float32(1.0), where=~front)  # points behind are dropped below
+    uz /= z
+    vz /= z
+    H, W = img.shape
+    ok = front & (uz >= 0) & (uz < np.float32(W - 1)) & (vz >= 0) & (vz < np.float32(H - 1))
+    a, u0 = np.modf(uz[ok])
+    b, v0 = np.modf(vz[ok])
+    if H * W < 1 << 24:  # the pixel index is exact in float32: one pass fewer
+        q = (v0 * np.float32(W) + u0).astype(np.intp)
+    else:
+        q = v0.astype(np.intp) * W + u0.astype(np.intp)
+    flat = img.reshape(-1)
+    g0 = flat[q]
+    g0 += a * (flat[q + 1] - g0)
+    q += W
+    g1 = flat[q]
+    g1 += a * (flat[q + 1] - g1)
+    g1 -= g0
+    g1 *= b
+    g = g0 + g1
+    row = xbin[ok].astype(np.intp) * ny
+    if not soft:
+        j = (g + np.float32(0.5)).astype(np.intp)
+        return np.bincount(row + j, minlength=nx * ny).astype(np.float64).reshape(nx, ny)
+    j = np.minimum(g, np.float32(ny - 2)).astype(np.intp)  # g >= 0: truncation is floor
+    f = g - j.astype(np.float32)
+    cell = row + j
+    # Votes 1 - f to the cell and f to the next grey bin: counts minus fractions, plus the
+    # fractions shifted by one bin (j + 1 <= ny - 1 stays in the row).
+    sf = np.bincount(cell, weights=f, minlength=nx * ny)
+    hist = np.bincount(cell, minlength=nx * ny).astype(np.float64)
+    hist -= sf
+    hist[1:] += sf[:-1]
     return hist.reshape(nx, ny)
 
 
