@@ -15,7 +15,7 @@ converged.
 
 Variants on the same data and starts (``--variants``): ``default`` (rotation-only global
 stage on strongly smoothed images from the guess and from the guess rotated by 10 deg about
-±x, ±y, ±z of the camera, then Levenberg–Marquardt coarse to fine at 3 and 1 px), ``single``
+±x, ±y, ±z of the camera, then Levenberg–Marquardt coarse to fine at 3 and 1.5 px), ``single``
 (the global stage from the guess alone, ``multistart_deg=[]``, the earlier default), ``lm``
 (Levenberg–Marquardt alone, the seed's local method, ``global_sigmas=[]``,
 ``multistart_deg=[]``), ``keep3`` (the three best distinct minima of the global stage each
@@ -23,14 +23,16 @@ refined, the lowest objective kept, ``multistart_keep=3``), ``handeye`` (the gue
 rotation replaced by the closed-form hand-eye rotation of image and laser rotations,
 ``rotation_start=auto``) and ``fine321`` (fine scales ``sigmas=[3, 2, 1]``, the 1 px fit
 started from the 3 px and from the 2 px result, the lower objective kept; ``--sigmas 3,2,1``
-uses them for the reference too). The fiducial motion is the dataset's
-given laser motion (truth + 0.05 deg / 2 mm noise per step). The cost at the truth and at
-the reference is printed per scene (is the offset of the minimum the cost's or the data's?).
+uses them for the reference too; ``--sigmas 3,1`` is the earlier default). The fiducial
+motion is the dataset's given laser motion (truth + 0.05 deg / 2 mm noise per step). The
+cost at the truth and at the reference is printed per scene (is the offset of the minimum
+the cost's or the data's?).
 The seed's table: complex/good 10 deg, complex/little 7 deg, simple/good 5 deg,
 simple/little none.
 
     python benches/motion_differential.py [--quick] [--rate-hz 3] [--variants default,single,lm]
         [--scenes complex/little,...] [--angles 10,15] [--trials N] [--sigmas 3,2,1]
+        [--scene-seed 12]
 """
 
 from __future__ import annotations
@@ -184,6 +186,8 @@ def main() -> int:
     ap.add_argument("--sigmas", default=None,
                     help="comma-separated fine smoothing scales (px) for the reference and "
                          "every variant, e.g. 3,2,1 (default: the method's)")
+    ap.add_argument("--scene-seed", type=int, default=11,
+                    help="seed of the simulated room and motion (default 11, the README's)")
     ap.add_argument("--crlb", action="store_true",
                     help="only the Cramér–Rao bound per scene at 1 and 3 px smoothing")
     args = ap.parse_args()
@@ -212,32 +216,34 @@ def main() -> int:
     t_start = time.perf_counter()
     for cx, tex in scenes:
         scene = f"{cx}/{tex}"
-        ds = simulate_motion_lrf(seed=11, motion="general", steps=steps, rate_hz=args.rate_hz,
+        ds = simulate_motion_lrf(seed=args.scene_seed, motion="general", steps=steps,
+                                 rate_hz=args.rate_hz,
                                  complexity=cx, texture=tex)
         X = ds.truth.primary.T
         base = resolve_config(m, {"motion": "given", **(
             {"sigmas": [float(v) for v in args.sigmas.split(",")]} if args.sigmas else {})})
+        T_ref: np.ndarray | None = None
+        s_ref = -np.inf
         try:
             ref = m.calibrate(ds.observations, {**base, **VARIANTS["lm"][1]},
                               _start(X, 0.0, np.random.default_rng(1)))
         except CalibrationError as exc:
+            # No reference, so no start can converge; the starts still run, to show whether
+            # they refuse too or where they end.
             print(f"  {scene:14s} from the true rotation: {type(exc).__name__}: {exc}",
                   flush=True)
             refs[scene] = {"failure": f"{type(exc).__name__}: {exc}"}
-            rows.extend({"scene": scene, "variant": v, "angle_deg": a, "trials": 0,
-                         "converged": 0, "lower": 0, "errors": [],
-                         "failures": [type(exc).__name__], "time_s": 0.0}
-                        for v in variants for a in angles)
-            continue
-        T_ref = ref.primary.T
-        e_ref = compare_results(ref, ds.truth)[0]
-        score = flow_score(build_problem(ds.observations, base), base)
-        s_ref, s_truth = float(ref.diagnostics["score"]), score(X)
-        refs[scene] = {"rotation_deg": e_ref.rotation_deg, "translation_m": e_ref.translation_m,
-                       "score": s_ref, "score_at_truth": s_truth}
-        print(f"  {scene:14s} minimum from the true rotation: {e_ref.rotation_deg:.2f} deg, "
-              f"{e_ref.translation_m * 1000:.0f} mm off truth; robust cost there {s_ref:.4f}, "
-              f"at the truth {s_truth:.4f}", flush=True)
+        else:
+            T_ref = ref.primary.T
+            e_ref = compare_results(ref, ds.truth)[0]
+            score = flow_score(build_problem(ds.observations, base), base)
+            s_ref, s_truth = float(ref.diagnostics["score"]), score(X)
+            refs[scene] = {"rotation_deg": e_ref.rotation_deg,
+                           "translation_m": e_ref.translation_m,
+                           "score": s_ref, "score_at_truth": s_truth}
+            print(f"  {scene:14s} minimum from the true rotation: {e_ref.rotation_deg:.2f} deg, "
+                  f"{e_ref.translation_m * 1000:.0f} mm off truth; robust cost there "
+                  f"{s_ref:.4f}, at the truth {s_truth:.4f}", flush=True)
         for vname, vcfg in variants.items():
             cfg = {**base, **vcfg}
             for a in angles:
@@ -257,9 +263,13 @@ def main() -> int:
                     times.append(time.perf_counter() - t0)
                     e = compare_results(r, ds.truth)[0]
                     T = r.primary.T
-                    d_rot = float(np.degrees(se3.rotation_angle(T[:3, :3] @ T_ref[:3, :3].T)))
-                    d_t = float(np.linalg.norm(T[:3, 3] - T_ref[:3, 3]))
-                    same = d_rot < ROT_TOL_DEG and d_t < TRANS_TOL_M
+                    d_rot: float | None = None
+                    d_t: float | None = None
+                    if T_ref is not None:
+                        d_rot = float(np.degrees(se3.rotation_angle(T[:3, :3] @ T_ref[:3, :3].T)))
+                        d_t = float(np.linalg.norm(T[:3, 3] - T_ref[:3, 3]))
+                    same = d_rot is not None and d_t is not None \
+                        and d_rot < ROT_TOL_DEG and d_t < TRANS_TOL_M
                     ok += int(same)
                     s = float(r.diagnostics["score"])
                     lower += int(not same and s <= s_ref)
@@ -272,8 +282,8 @@ def main() -> int:
                 print(f"  {scene:14s} {vname:13s} {a:5.1f} deg: {ok}/{trials} "
                       + " ".join(f"({x['rotation_deg']:.2f} deg, "
                                  f"{x['translation_m'] * 1000:.0f} mm"
-                                 + ("" if x["same"] else
-                                    f", {'lower' if x['score'] <= s_ref else 'higher'} cost")
+                                 + ("" if x["same"] else ", no reference" if T_ref is None
+                                    else f", {'lower' if x['score'] <= s_ref else 'higher'} cost")
                                  + ")" for x in errs)
                       + (f" failed: {fails}" if fails else "") + f"  {np.mean(times):.1f} s",
                       flush=True)
@@ -296,9 +306,10 @@ def main() -> int:
     subset = len(scenes) < len(SCENES) or bool(args.angles) or args.trials is not None
     path = out / (f"motion_differential_{args.rate_hz:g}hz" + ("_quick" if args.quick else "")
                   + ("_subset" if subset else "")
-                  + (f"_sigmas{args.sigmas.replace(',', '-')}" if args.sigmas else "") + ".json")
+                  + (f"_sigmas{args.sigmas.replace(',', '-')}" if args.sigmas else "")
+                  + (f"_seed{args.scene_seed}" if args.scene_seed != 11 else "") + ".json")
     path.write_text(json.dumps({"quick": args.quick, "rate_hz": args.rate_hz,
-                                "sigmas": args.sigmas,
+                                "sigmas": args.sigmas, "scene_seed": args.scene_seed,
                                 "angles_deg": angles, "trials": trials,
                                 "variants": variants,
                                 "tolerance": {"rotation_deg": ROT_TOL_DEG,

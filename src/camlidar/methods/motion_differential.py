@@ -37,17 +37,28 @@ within ``multistart_merge_deg`` of a better one are merged, and the ``multistart
 (default 1) lowest go on through the other scales and each through Levenberg–Marquardt,
 the lowest final objective kept. Then Levenberg–Marquardt-type least squares
 (scipy's trust-region solver) runs coarse to fine over the smoothing scales ``sigmas``
-(pixels, default 3 and 1) on all points and all six parameters (with the global stage off,
+(pixels, default 3 and 1.5) on all points and all six parameters (with the global stage off,
 ``multistart_deg`` applies to the coarsest of these instead, ranked by the flow score).
-At the finest scale the cost is rough: the minimum next to the truth can have a basin only a
-few tenths of a degree wide with minima of higher or lower cost beside it, and which one the
-fit reaches depends on where the coarser scales left it. With three or more ``sigmas`` the
-finest fit starts from the result of every coarser scale (``finest_from_every_scale``,
-default on; off: from the last only) and keeps the lowest objective. ``sigmas=[3, 2, 1]``
-widens the basin in the complex room with good texture from 10 to 20 deg (the 2 px scale
-carries the fit into the narrow basin that the step from 3 px overshoots) but in the one with
-little texture the fits, the one from the truth included, then spread over three minima
-(benches/motion_differential.py ``--sigmas 3,2,1``); it is not the default for that reason.
+At 1 px the cost is rough: the minimum next to the truth can have a basin only a few tenths
+of a degree wide with minima of higher or lower cost beside it (in the benchmark's complex
+room with little texture four minima 1-3 deg apart within 0.06 of each other in mean robust
+cost per laser point), and which one the fit reaches depends on where the coarser scales
+left it: ``sigmas=[3, 1]``, the earlier default, missed the minimum next to the truth from
+a 15 deg start in the complex room with good texture, and ``[3, 2, 1]`` fixed that but
+spread the fits of the room with little texture over those minima. At 1.5 px every fit of
+the benchmark's complex rooms from up to 20 deg ends within 0.19 deg / 15 mm of the minimum
+reached from the truth, but one that ends 6 deg off at a lower cost than it, and that
+minimum is nearer the truth than the 1 px one (0.99 against 1.06 deg, 1.68 against 2.18 deg;
+in the simple room with good texture 0.68 against 0.56 deg, 22 against 27 mm). The
+Cramér–Rao bound of the residual at 3 px is no worse than at 1 px (image noise averaged over
+neighbouring pixels; computed at those two), so 1.5 px is not expected to lose precision.
+The texture test runs at the finest scale too, where smoothing lowers faint gradients: in
+the simple room with little texture, whose data fix the rotation only to about 1.5 deg, it
+now refuses from the truth (23 of 524 laser points above ``min_gradient``, 33 at 1 px).
+With three or more ``sigmas`` the finest fit starts from the result of every coarser scale
+(``finest_from_every_scale``, default on; off: from the last only) and keeps the lowest
+objective; ``finest_restarts_deg`` adds starts turned by each angle about +-x, +-y, +-z from
+the last coarser result (default none).
 Basins and times per scene are in the README (benches/motion_differential.py).
 The robust loss (``loss``, ``f_scale``) is applied by transforming the rows
 (``sign(r) sqrt(rho)``) so that a Gaussian prior on the translation (``translation_prior_m``
@@ -122,8 +133,9 @@ Array = NDArray[np.float64]
 DEFAULTS: dict[str, Any] = {
     "motion": "auto",
     "warp": True,
-    "sigmas": [3.0, 1.0],
+    "sigmas": [3.0, 1.5],
     "finest_from_every_scale": True,
+    "finest_restarts_deg": [],
     "global_sigmas": [10.0, 6.0],
     "global_step_deg": 6.0,
     "global_subsample": 2,
@@ -526,23 +538,32 @@ def _finest_scale(problem: DifferentialProblem, fine: list[FlowPair],
 
     ``coarse`` holds ``(sigma, T_cam0_lrf (4, 4), twist tail)`` after each coarser scale, in
     order. The fit starts from the last of them, and with ``finest_from_every_scale`` also
-    from each earlier one; the lowest objective wins. At 1 px the cost is rough: the minimum
-    next to the truth can have a basin a few tenths of a degree wide, with minima of higher
-    cost beside it, and which of them the fit reaches depends on where the coarser scales
-    left it; the objective tells them apart (benches/motion_differential.py).
+    from each earlier one and, for each angle of ``finest_restarts_deg``, from the last one
+    turned by it about +-x, +-y, +-z; the lowest objective wins. At 1 px the cost is rough:
+    the minimum next to the truth can have a basin a few tenths of a degree wide, with minima
+    of higher cost beside it, and which of them the fit reaches depends on where the coarser
+    scales left it; the objective tells them apart (benches/motion_differential.py).
     """
     starts = coarse if bool(cfg["finest_from_every_scale"]) else coarse[-1:]
+    turns = [float(a) for a in cfg["finest_restarts_deg"] or []]
+    sigma_last, T_last, tail_last = coarse[-1]
+    # (sigma of the coarse result, turn in degrees, start, twist tail)
+    runs = [(s, 0.0, T_s, t_s) for s, T_s, t_s in reversed(starts)]
+    runs += [(sigma_last, a, T_t, tail_last)
+             for a in turns for T_t in _starts(T_last, [a])[1:]]
     best: tuple[Array, Array, Any] | None = None
     costs: list[float] = []
-    won: float | None = None
-    for sigma, T_s, tail_s in reversed(starts):
+    won: tuple[float | None, float] = (None, 0.0)
+    for sigma, turn, T_s, tail_s in runs:
         T, tail, sol = _lsq(problem, fine, T_s, tail_s, cfg, max_nfev, prior)
         costs.append(float(sol.cost))
         if best is None or float(sol.cost) < float(best[2].cost):
-            best, won = (T, tail, sol), sigma
+            best, won = (T, tail, sol), (sigma, turn)
     assert best is not None
-    return (*best, {"finest_start_sigmas": [s for s, _, _ in reversed(starts)],
-                    "finest_costs": costs, "finest_start_sigma": won})
+    return (*best, {"finest_start_sigmas": [r[0] for r in runs],
+                    "finest_start_turns_deg": [r[1] for r in runs],
+                    "finest_costs": costs, "finest_start_sigma": won[0],
+                    "finest_start_turn_deg": won[1]})
 
 
 def solve_differential(
@@ -553,6 +574,8 @@ def solve_differential(
     sigmas = [float(s) for s in cfg["sigmas"]]
     if not sigmas or min(sigmas) <= 0:
         raise InputFormatError("option 'sigmas': need one or more positive smoothing scales")
+    if any(not float(a) > 0 for a in cfg["finest_restarts_deg"] or []):
+        raise InputFormatError("option 'finest_restarts_deg': angles must be > 0 degrees")
     loss, f = str(cfg["loss"]), float(cfg["f_scale"])
     if loss not in ("linear", "huber", "soft_l1", "cauchy"):
         raise InputFormatError(f"option 'loss': {loss!r} is not linear, huber, soft_l1, cauchy")
