@@ -2,8 +2,8 @@
 one) and the default ``[3, 1.5]``.
 
 The start is where the global stage ended on the benchmark's complex room with good texture
-(benches/motion_differential.py, the 15 deg start that the default fine scales ``[3, 1]``
-miss): 0.32 deg and 2 cm off the truth. From there Levenberg–Marquardt at 1 px started
+(benches/motion_differential.py, the 15 deg start that the earlier default fine scales
+``[3, 1]`` miss): 0.32 deg and 2 cm off the truth. From there Levenberg–Marquardt at 1 px started
 from the 3 px result stops in a local minimum of higher cost (objective 981 against 864,
 0.66 deg and 19 mm from the minimum reached from the true rotation): at 1 px that minimum's
 basin is only a few tenths of a degree wide, narrower than what the 3 px fit leaves. Started
@@ -30,14 +30,19 @@ def room():
                                complexity="complex", texture="good")
 
 
+def _missed_start(X):
+    """Where the global stage ended from the 15 deg start that ``sigmas=[3, 1]`` misses."""
+    return se3.make_transform(
+        se3.so3_exp(np.radians([-0.2859, -0.0073, -0.1375])) @ X[:3, :3],
+        X[:3, 3] + [-0.0053, 0.0138, 0.0135])
+
+
 def test_finest_fit_from_two_pixels_escapes_the_higher_minimum(room):
     cfg = {**DEFAULTS, "motion": "given", "global_sigmas": [], "multistart_deg": [],
            "sigmas": [3.0, 2.0, 1.0]}
     problem = build_problem(room.observations, cfg)
     X = room.truth.primary.T
-    start = se3.make_transform(
-        se3.so3_exp(np.radians([-0.2859, -0.0073, -0.1375])) @ X[:3, :3],
-        X[:3, 3] + [-0.0053, 0.0138, 0.0135])
+    start = _missed_start(X)
     T, _, d = solve_differential(problem, start, cfg)
     assert cfg["finest_from_every_scale"]
     # Both local minima are found; the lower one, reached from 2 px, is kept (measured
@@ -60,9 +65,7 @@ def test_default_fine_scale_reaches_the_minimum_that_one_pixel_misses(room):
     assert cfg["sigmas"] == [3.0, 1.5]
     problem = build_problem(room.observations, cfg)
     X = room.truth.primary.T
-    start = se3.make_transform(
-        se3.so3_exp(np.radians([-0.2859, -0.0073, -0.1375])) @ X[:3, :3],
-        X[:3, 3] + [-0.0053, 0.0138, 0.0135])
+    start = _missed_start(X)
     T, _, d = solve_differential(problem, start, cfg)
     T_ref, _, d_ref = solve_differential(problem, se3.make_transform(X[:3, :3], start[:3, 3]),
                                          cfg)
