@@ -1,15 +1,15 @@
 """Accuracy of the targetless methods (mi, chi2, nid, edge): real KITTI and simulation.
 
 (b) Real KITTI frames: from random uniform +-10 cm / +-5 deg perturbations of the KITTI
-    reference (each axis), the fraction of trials within 0.5 deg / 5 cm and 0.2 deg / 3 cm
-    of the reference, and the median errors, for plain MI and the other statistics on the
-    same frames and the same perturbations.
+    reference (each axis; ``--perturb-cm``, ``--perturb-deg``), the fraction of trials
+    within 0.5 deg / 5 cm and 0.2 deg / 3 cm of the reference, and the median errors, for
+    plain MI and the other statistics on the same frames and the same perturbations.
 (a) Simulation (``spinning-lidar``): error mean and sample std per axis against the number
     of scans, next to the CRLB the method reports (seed 002 Fig. 7c analogue).
 
     python benches/targetless.py [--quick] [--trials N] [--sim-trials N] [--skip-sim]
         [--skip-real] [--sets 0,1] [--variants 0,3] [--scans 5,10] [--stats mi,nid] [--verbose]
-        [--streets 10] [--pool-scans 40] [--image-scale 1]
+        [--streets 10] [--pool-scans 40] [--image-scale 1] [--perturb-cm 10 --perturb-deg 5]
 """
 
 from __future__ import annotations
@@ -143,7 +143,10 @@ def real_study(
     set_ids: list[int] | None = None,
     variant_ids: list[int] | None = None,
     verbose: bool = False,
+    perturb: tuple[float, float] = (0.1, 5.0),
 ) -> list[dict[str, Any]]:
+    """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts."""
+    dm, ddeg = perturb
     rows = []
     sets = REAL_SETS[:2] if quick else REAL_SETS
     if set_ids is not None:
@@ -157,7 +160,8 @@ def real_study(
         T_ref = obs.nominal
         rng = np.random.default_rng(2024)
         starts = [
-            se3.se3_exp(np.r_[rng.uniform(-0.1, 0.1, 3), np.radians(rng.uniform(-5, 5, 3))]) @ T_ref
+            se3.se3_exp(np.r_[rng.uniform(-dm, dm, 3), np.radians(rng.uniform(-ddeg, ddeg, 3))])
+            @ T_ref
             for _ in range(trials)
         ]
         for vlabel, stat, over in variants:
@@ -447,6 +451,10 @@ def main() -> int:
     ap.add_argument("--sets", default=None, help="comma-separated indices into REAL_SETS")
     ap.add_argument("--variants", default=None, help="comma-separated indices into VARIANTS")
     ap.add_argument("--skip-rig-check", action="store_true")
+    ap.add_argument("--perturb-cm", type=float, default=10.0,
+                    help="(b): starts uniform within +- this many cm per axis (default 10)")
+    ap.add_argument("--perturb-deg", type=float, default=5.0,
+                    help="(b): and +- this many degrees per axis (default 5)")
     ap.add_argument("--verbose", action="store_true", help="print every real-data trial")
     ap.add_argument("--scans", default=None, help="comma-separated scan counts for (a)")
     ap.add_argument("--stats", default="mi,nid,chi2", help="comma-separated statistics for (a)")
@@ -469,7 +477,9 @@ def main() -> int:
             print("(b) real KITTI: set, variant, within 0.5deg/5cm, within 0.2deg/3cm, medians")
             sets = [int(v) for v in args.sets.split(",")] if args.sets else None
             variants = [int(v) for v in args.variants.split(",")] if args.variants else None
-            out["real"] = real_study(trials, args.quick, sets, variants, args.verbose)
+            out["real"] = real_study(trials, args.quick, sets, variants, args.verbose,
+                                     (args.perturb_cm / 100.0, args.perturb_deg))
+            out["perturb_cm_deg"] = [args.perturb_cm, args.perturb_deg]
             if not args.skip_rig_check:
                 out["rig_consistency"] = rig_consistency(2 if args.quick else 5)
         if not args.skip_sim:

@@ -51,6 +51,7 @@ from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import (
+    CalibrationError,
     DegenerateConfigurationError,
     InputFormatError,
     InsufficientDataError,
@@ -103,6 +104,9 @@ DEFAULTS: dict[str, Any] = {
     "covariance": True,
     "covariance_block_px": 64.0,
     "frames": "",
+    # re-run the whole method without each frame in turn (n more runs): the spread of those
+    # estimates is the scene-level uncertainty the CRLB cannot see (diagnostics and covariance)
+    "frame_jackknife": False,
 }
 # The reflectivity-contrast statistics have a sharp optimum and no useful coarse level (blur
 # brings the region bias back, see ``local_contrast``): one light blur, then none, with
@@ -261,6 +265,66 @@ def _covariance(cost: HistogramCost, T: F64, block_px: float) -> tuple[F64, F64,
     return tau * crlb, crlb, tau
 
 
+def _frame_jackknife(
+    obs: ScanImageObservations,
+    statistic: str,
+    config: Mapping[str, Any],
+    initial: CalibrationResult | None,
+    method: str,
+    T: F64,
+) -> tuple[F64, dict[str, Any]]:
+    """Frame jackknife of the estimate ``T`` (T_rig_lidar): covariance (6, 6) and diagnostics.
+
+    The frames are the data's independent units (the scene changes between them), while the
+    CRLB treats pixels as independent and sees only the curvature of the peak it sits on. The
+    whole method (global stage included, from the same start) runs again on each of the n
+    leave-one-frame-out subsets; with x_i = log(T_i T^-1) in the left-perturbation
+    coordinates of ``T``, the jackknife covariance is (n-1)/n sum (x_i - mean)(x_i - mean)^T.
+    Measured with ``mi`` on KITTI: with 2-3 frames (wrong by 1.7-13 deg) the subsets end up to
+    12 deg from the estimate, a jackknife of 1.4-6.3 deg; with 10 frames of drive 0005 (right
+    within 0.12 deg / 2.6 cm) within 0.13 deg / 3.5 cm, a jackknife of 0.17-0.23 deg.
+    """
+    n = len(obs.frames)
+    if n < 2:
+        raise InsufficientDataError(
+            "option frame_jackknife: needs at least 2 frames (leaves one out in turn), "
+            f"the data has {n}"
+        )
+    t0 = time.perf_counter()
+    sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
+    T_inv = se3.inverse(T)
+    xs = []
+    for i in range(n):
+        keep = [j for j in range(n) if j != i]
+        try:
+            sub = calibrate_scan_image(obs.subset(frames=keep), statistic, sub_cfg, initial,
+                                       method)
+        except CalibrationError as exc:
+            # Same type, but say that it is the jackknife's subset that failed.
+            raise type(exc)(f"option frame_jackknife: without frame {i}: {exc}") from exc
+        xs.append(se3.se3_log(sub.primary.T @ T_inv))
+    X = np.array(xs)
+    d = X - X.mean(axis=0)
+    cov = (n - 1) / n * (d.T @ d)
+    sig = np.sqrt(np.diag(cov))
+    diag = {
+        "frames": n,
+        "sigma_mm": [round(float(v) * 1000, 3) for v in sig[:3]],
+        "sigma_deg": [round(float(np.degrees(v)), 4) for v in sig[3:]],
+        # root of the trace of the rotation / translation block: one number each
+        "rotation_deg": round(float(np.degrees(np.sqrt(np.trace(cov[3:, 3:])))), 4),
+        "translation_mm": round(float(np.sqrt(np.trace(cov[:3, :3])) * 1000), 3),
+        # each leave-one-out estimate's offset from T: (rho mm, phi deg)
+        "offsets_mm_deg": [
+            [round(float(v) * 1000, 3) for v in x[:3]]
+            + [round(float(np.degrees(v)), 4) for v in x[3:]]
+            for x in X
+        ],
+        "seconds": round(time.perf_counter() - t0, 3),
+    }
+    return cov, diag
+
+
 _STATISTICS = ("mi", "chi2", "nid", "edge")
 
 
@@ -328,6 +392,16 @@ def calibrate_scan_image(
     if not 0.0 <= final_step <= 0.5:
         raise InputFormatError(
             f"option final_step: expected 0 (off) .. 0.5 (scaled units), got {final_step!r}"
+        )
+    frame_jackknife = config.get("frame_jackknife", False)
+    if not isinstance(frame_jackknife, bool):
+        raise InputFormatError(
+            f"option frame_jackknife: expected true or false, got {frame_jackknife!r}"
+        )
+    if frame_jackknife and len(obs.frames) < 2:
+        raise InsufficientDataError(
+            "option frame_jackknife: needs at least 2 frames (leaves one out in turn), "
+            f"the data has {len(obs.frames)}"
         )
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
     if any(not b >= 0 for b in levels):
@@ -526,6 +600,19 @@ def calibrate_scan_image(
             crlb_note = str(exc)
         except InsufficientDataError as exc:
             crlb_note = str(exc)
+    jk: dict[str, Any] | None = None
+    if frame_jackknife:
+        cov_jk, jk = _frame_jackknife(obs, statistic, config, initial, method, T)
+        if cov is not None:
+            # How many model sigmas the frames' spread spans along its worst direction:
+            # the square root of the largest eigenvalue of cov^-1 cov_jk.
+            L = np.linalg.cholesky(np.linalg.inv(cov))
+            jk["sigmas_of_model_covariance"] = round(
+                float(np.sqrt(max(np.linalg.eigvalsh(L.T @ cov_jk @ L).max(), 0.0))), 2
+            )
+            # Never smaller than either: the model's (pixel noise) plus the frames' spread
+            # (scene-level error; it repeats the noise part, a conservative sum).
+            cov = cov + cov_jk
     extr = [Extrinsic(T, obs.rig_frame, obs.lidar_frame, cov)]
     for c in range(1, len(obs.cameras)):
         Tc = obs.T_cam_rig[c] @ T
@@ -548,9 +635,12 @@ def calibrate_scan_image(
         "seconds": round(time.perf_counter() - t0, 3),
         "covariance": "CRLB (seed 002 eq. 14) times the effective-sample-size factor of "
         f"correlated votes (score scatter over {block_px:g} px image blocks)"
+        + (" plus the frame jackknife's covariance" if jk is not None else "")
         if cov is not None
         else f"none: {crlb_note or 'disabled'}",
     }
+    if jk is not None:
+        diag["frame_jackknife"] = jk
     if cov is not None and crlb is not None:
         sig = np.sqrt(np.diag(cov))
         sig0 = np.sqrt(np.diag(crlb))
