@@ -306,6 +306,7 @@ def bench_discrete_trials(
     steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True,
     image_scale: bool = True, told_m: float | None = None, tracks: str = "own",
     exact_noise_px: float = 0.1, track_max_residual: float | None = None,
+    options: dict[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """motion-discrete (joint, given fiducial motions) over scenario seeds: error and NEES.
 
@@ -322,6 +323,7 @@ def bench_discrete_trials(
     by the true camera rotation instead of the one the start and the noisy fiducial motions
     predict; ``exact`` the tracked first-image points with exact partners plus iid noise of
     ``exact_noise_px`` (``_exact_pairs``): image errors that are independent by construction.
+    ``options``: further motion-discrete options (``track_window``, ``epipolar_loss``, ...).
     """
     from camlidar.methods import motion_discrete as md
 
@@ -338,7 +340,7 @@ def bench_discrete_trials(
                              "fiducial_sigma_floor_deg": 0.002 if exact else 0.005,
                              "estimate_fiducial_sigma": estimate,
                              "estimate_image_scale": image_scale,
-                             "track_max_residual": track_max_residual})
+                             "track_max_residual": track_max_residual, **(options or {})})
     rows = []
     own_tracker = md.track_pairs
     for seed in seeds:
@@ -609,6 +611,12 @@ def main() -> int:
     ap.add_argument("--track-max-residual", type=float, default=None,
                     help="section (f): motion-discrete's track_max_residual (drop tracks above "
                          "this factor on the pair's median Lucas-Kanade residual; default off)")
+    ap.add_argument("--track-window", type=int, default=None,
+                    help="section (f): motion-discrete's track_window (Lucas-Kanade patch, px)")
+    ap.add_argument("--epipolar-loss", default=None, choices=("huber", "cauchy"),
+                    help="section (f): motion-discrete's epipolar_loss (joint solve)")
+    ap.add_argument("--epipolar-loss-scale", type=float, default=None,
+                    help="section (f): motion-discrete's epipolar_loss_scale (sigmas)")
     ap.add_argument("--fixed-fiducial-sigma", action="store_true",
                     help="section (f): estimate_fiducial_sigma=false (the method takes the "
                          "fiducial noise as given)")
@@ -669,6 +677,10 @@ def main() -> int:
                                      "unobservable", "time_s", "failed"])
         if "f" in run:
             seeds = seed_list or list(range(2 if args.quick else 8))
+            f_options = {k: v for k, v in (("track_window", args.track_window),
+                                           ("epipolar_loss", args.epipolar_loss),
+                                           ("epipolar_loss_scale", args.epipolar_loss_scale))
+                         if v is not None}
             out["discrete_trials"], out["discrete_trials_summary"] = [], []
             for n_poses in poses or [steps]:
                 for mm in noises_mm:
@@ -681,7 +693,7 @@ def main() -> int:
                         told_m=None if args.fiducial_sigma_mm is None
                         else args.fiducial_sigma_mm / 1000, tracks=args.tracks,
                         exact_noise_px=args.exact_noise_px,
-                        track_max_residual=args.track_max_residual)
+                        track_max_residual=args.track_max_residual, options=f_options)
                     out["discrete_trials"] += rows
                     out["discrete_trials_summary"].append(summary)
                     _table(rows, ["poses", "fiducial_noise_mm", "tracks", "told_mm",
@@ -748,6 +760,12 @@ def main() -> int:
             part += f"{args.exact_noise_px:g}px"
     if "f" in run and args.track_max_residual is not None:
         part += f"_trackres{args.track_max_residual:g}"
+    if "f" in run and args.track_window is not None:
+        part += f"_window{args.track_window}"
+    if "f" in run and args.epipolar_loss is not None:
+        part += "_" + args.epipolar_loss
+    if "f" in run and args.epipolar_loss_scale is not None:
+        part += f"_loss{args.epipolar_loss_scale:g}"
     if "g" in run and args.pair_steps != "1,2,3":
         part += "_pairs" + args.pair_steps.replace(",", "-")
     if "g" in run or "h" in run:

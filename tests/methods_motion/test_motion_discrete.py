@@ -135,6 +135,10 @@ def test_registered_method_on_scenario():
         m.calibrate(ds.observations, resolve_config(m, {"fiducial_sigma_m": 0.0}), None)
     with pytest.raises(InputFormatError, match="track_max_residual"):
         m.calibrate(ds.observations, resolve_config(m, {"track_max_residual": 0.5}), None)
+    with pytest.raises(InputFormatError, match="epipolar_loss"):
+        m.calibrate(ds.observations, resolve_config(m, {"epipolar_loss": "l1"}), None)
+    with pytest.raises(InputFormatError, match="epipolar_loss_scale"):
+        m.calibrate(ds.observations, resolve_config(m, {"epipolar_loss_scale": 0}), None)
     # The fiducial noise is estimated (from 5 mm / 0.1 deg given; 2 mm / 0.05 deg simulated).
     assert d["fiducial_sigma_estimated"] and d["fiducial_sigma_used_m"] < 0.005
 
@@ -157,6 +161,32 @@ def chain_scene(rng, n_steps=8, spans=(1, 2, 3), npts=60, px_noise=0.0):
             x1 = P1[:, :2] / P1[:, 2:] + rng.normal(0, px_noise / F, (npts, 2))
             pairs.append(EpipolarPair(x0, x1, (j, j + s)))
     return B, pairs
+
+
+def test_joint_cauchy_loss_noise_free_and_against_gross_outliers():
+    """A redescending loss recovers ``X`` exactly without noise, and with a tenth of every
+    pair's correspondences 8 px off it stays closer to the truth than Huber's."""
+    B, pairs = chain_scene(np.random.default_rng(7))
+    sol, _ = joint_discrete(pairs, B, START, F, planar=False, loss="cauchy")
+    assert np.max(np.abs(se3.se3_log(sol.T_cam0_lrf @ se3.inverse(X_TRUE)))) < 1e-8
+    rng = np.random.default_rng(17)
+    B, pairs = chain_scene(rng, px_noise=0.2)
+    bad = []
+    for p in pairs:
+        x1 = p.x1.copy()
+        k = rng.choice(len(x1), len(x1) // 10, replace=False)
+        x1[k] += rng.choice([-1.0, 1.0], (len(k), 2)) * 8.0 / F
+        bad.append(EpipolarPair(p.x0, x1, p.span))
+    err = {}
+    for loss in ("huber", "cauchy"):
+        sol, _ = joint_discrete(bad, B, START, F, planar=False, loss=loss)
+        e = se3.se3_log(sol.T_cam0_lrf @ se3.inverse(X_TRUE))
+        err[loss] = (np.linalg.norm(e[:3]), np.degrees(np.linalg.norm(e[3:])))
+    # Measured 42 mm / 0.16 deg against Huber's 241 mm / 1.79 deg (seeds 18, 19 alike).
+    assert err["cauchy"][0] < 0.5 * err["huber"][0]
+    assert err["cauchy"][1] < 0.5 * err["huber"][1]
+    with pytest.raises(InputFormatError, match="loss"):
+        joint_discrete(pairs, B, START, F, planar=False, loss="l1")
 
 
 def test_joint_pairs_spanning_several_steps_noise_free():

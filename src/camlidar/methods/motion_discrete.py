@@ -30,7 +30,9 @@ odometry). Pipeline:
    iterative scheme (§4.1.2) on consecutive pairs, ``X`` by the symmetric epipolar
    distance (eq. 15), then each fiducial motion by eq. 17 (epipolar residual + ``alpha`` x
    ranked Hausdorff distance of its scans + a weak odometry prior), until ``X`` settles; it
-   lets ``X`` absorb the fiducial motions' errors, which the joint solve weighs;
+   lets ``X`` absorb the fiducial motions' errors, which the joint solve weighs. The joint
+   solve's epipolar distances enter through ``epipolar_loss`` (Huber, default, or Cauchy)
+   at ``epipolar_loss_scale`` standard deviations of the pair's distances;
 5. optionally (``retrack``) the correspondences are tracked again with the rotations the
    solution predicts, and the joint solve repeated.
 
@@ -84,6 +86,10 @@ DEFAULTS: dict[str, Any] = {
     "track_fb_px": 0.25,
     # None, or k: drop tracks whose Lucas-Kanade residual exceeds k x the pair's median.
     "track_max_residual": None,
+    # Robust loss of the joint solve's epipolar distances ("huber" or "cauchy") and its
+    # threshold / scale in standard deviations of a pair's distances.
+    "epipolar_loss": "huber",
+    "epipolar_loss_scale": 3.0,
     "max_corners": 2000,
     "corner_quality": 0.003,
     "corner_distance": 5.0,
@@ -143,6 +149,20 @@ def _track_max_residual(cfg: Mapping[str, Any]) -> float | None:
         raise InputFormatError(
             "option 'track_max_residual': expected null (off) or a number above 1 (a factor on "
             f"the median Lucas-Kanade residual of an image pair), got {value!r}"
+        )
+    return k
+
+
+def _loss_scale(cfg: Mapping[str, Any]) -> float:
+    """Option ``epipolar_loss_scale``: a positive number of standard deviations."""
+    try:
+        k = float(cfg["epipolar_loss_scale"])
+    except (TypeError, ValueError):
+        k = float("nan")
+    if not (np.isfinite(k) and k > 0):
+        raise InputFormatError(
+            "option 'epipolar_loss_scale': expected a positive number (standard deviations "
+            f"of a pair's epipolar distances), got {cfg['epipolar_loss_scale']!r}"
         )
     return k
 
@@ -252,6 +272,8 @@ def calibrate_motion_discrete(
     scheme = handeye._check_choice(cfg, "scheme", ("joint", "alternate"))
     fid_sigma, fid_floor = _fiducial_sigmas(cfg)
     _track_max_residual(cfg)  # checked before any tracking
+    loss = handeye._check_choice(cfg, "epipolar_loss", ("huber", "cauchy"))
+    loss_scale = _loss_scale(cfg)
     setup = discrete_setup(obs, cfg)
     he_cfg, notes, B0, B_odo = setup.he_cfg, setup.notes, setup.B0, setup.B_odo
     frames, steps, spans = setup.frames, setup.steps, setup.spans
@@ -327,6 +349,7 @@ def calibrate_motion_discrete(
             "planar": planar, "sigma_px": float(cfg["sigma_px"]), "fiducial_sigma": fid_sigma,
             "prior": prior, "estimate_sigma": bool(cfg["estimate_sigma"]), **fid_kw,
             "covariance": handeye._check_choice(cfg, "covariance", ("sandwich", "model")),
+            "loss": loss, "huber": loss_scale,
         }
         sol, B = joint_discrete(pairs, B0, X0, focal, **kw)
         history = [{"iteration": 1, "mean_epipolar_px_before": before,

@@ -495,6 +495,18 @@ def _huber_cost(r: Array, k: float) -> float:
     return float(np.sum(np.where(a <= k, 0.5 * r**2, k * a - 0.5 * k**2)))
 
 
+def _cauchy_weights(r: Array, k: float) -> Array:
+    return 1.0 / (1.0 + (r / k) ** 2)
+
+
+def _cauchy_cost(r: Array, k: float) -> float:
+    return float(np.sum(0.5 * k**2 * np.log1p((r / k) ** 2)))
+
+
+# Robust losses of the epipolar distances: (cost, IRLS weights), each of (residuals, scale).
+_LOSSES = {"huber": (_huber_cost, _huber_weights), "cauchy": (_cauchy_cost, _cauchy_weights)}
+
+
 def joint_discrete(
     pairs: Sequence[EpipolarPair],
     B_meas: Array,
@@ -506,6 +518,7 @@ def joint_discrete(
     fiducial_sigma: tuple[float, float] = (0.005, np.radians(0.1)),
     prior: HandEyePrior | None = None,
     huber: float = 3.0,
+    loss: str = "huber",
     estimate_sigma: bool = True,
     estimate_fiducial_sigma: bool = False,
     estimate_image_scale: bool = False,
@@ -579,7 +592,10 @@ def joint_discrete(
             with ``estimate_sigma``, else the relative weight of every pair (their common
             scale is estimated).
         fiducial_sigma: (metres, radians) per step and axis.
-        huber: Huber threshold in standard deviations of the distance.
+        huber: Huber threshold (Cauchy scale with ``loss="cauchy"``) in standard
+            deviations of the distance.
+        loss: ``"huber"`` or ``"cauchy"`` (redescending: a distance far beyond ``huber``
+            loses nearly all its weight, where Huber's keeps ``huber / |r|``).
         estimate_sigma: estimate each pair's distance noise from its residuals.
         estimate_fiducial_sigma: estimate the fiducial noise (translation and rotation
             separately) from the fiducial residuals by variance-component estimation,
@@ -600,12 +616,15 @@ def joint_discrete(
     Raises:
         DegenerateConfigurationError: a rotation direction of ``X`` is unobservable.
         InputFormatError: a pair's span lies outside the motions, or an unknown
-            ``covariance``.
+            ``covariance`` or ``loss``.
     """
     if covariance not in ("sandwich", "model"):
         raise InputFormatError(
             f"covariance: 'sandwich' or 'model', got {covariance!r}"
         )
+    if loss not in _LOSSES:
+        raise InputFormatError(f"loss: one of {sorted(_LOSSES)}, got {loss!r}")
+    loss_cost, loss_weights = _LOSSES[loss]
     prior = prior or HandEyePrior()
     Bm = np.asarray(B_meas, dtype=np.float64).reshape(-1, 4, 4)
     M = Bm.shape[0]
@@ -653,7 +672,7 @@ def joint_discrete(
         c = 0.0
         for p, (f0, f1) in enumerate(spans):
             r = pair_distances(X, X_inv, chain(steps, f0, f1), p) / (sig[p] * root2)
-            c += _huber_cost(r, hub)
+            c += loss_cost(r, hub)
         return (c / img_var[0] + 0.5 * float(np.sum((b / b_sig) ** 2))
                 + 0.5 * float(np.sum(prior_res(X) ** 2)))
 
@@ -711,7 +730,7 @@ def joint_discrete(
             idx = np.r_[np.arange(kx), kx + np.arange(f0 * nb, f1 * nb)]
             # Huber weights on the point scale, the pair's weight over its motion-level
             # variance factor (image_component).
-            w = _huber_weights(r, hub) / img_var[0]
+            w = loss_weights(r, hub) / img_var[0]
             H[np.ix_(idx, idx)] += J.T @ (J * w[:, None])
             g[idx] += J.T @ (w * r)
             if scores is not None:
