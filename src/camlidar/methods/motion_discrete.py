@@ -136,16 +136,22 @@ def _fiducial_sigmas(cfg: Mapping[str, Any]) -> tuple[tuple[float, float], tuple
     return (vals[0], float(np.radians(vals[1]))), (vals[2], float(np.radians(vals[3])))
 
 
+def _number_above(value: Any, lo: float) -> float | None:
+    """``value`` as a finite float above ``lo``, else ``None``."""
+    try:
+        k = float(value)
+    except (TypeError, ValueError):
+        return None
+    return k if np.isfinite(k) and k > lo else None
+
+
 def _track_max_residual(cfg: Mapping[str, Any]) -> float | None:
     """Option ``track_max_residual``: ``None`` (off) or a factor > 1 on the median residual."""
     value = cfg["track_max_residual"]
     if value is None:
         return None
-    try:
-        k = float(value)
-    except (TypeError, ValueError):
-        k = float("nan")
-    if not (np.isfinite(k) and k > 1.0):
+    k = _number_above(value, 1.0)
+    if k is None:
         raise InputFormatError(
             "option 'track_max_residual': expected null (off) or a number above 1 (a factor on "
             f"the median Lucas-Kanade residual of an image pair), got {value!r}"
@@ -155,11 +161,8 @@ def _track_max_residual(cfg: Mapping[str, Any]) -> float | None:
 
 def _loss_scale(cfg: Mapping[str, Any]) -> float:
     """Option ``epipolar_loss_scale``: a positive number of standard deviations."""
-    try:
-        k = float(cfg["epipolar_loss_scale"])
-    except (TypeError, ValueError):
-        k = float("nan")
-    if not (np.isfinite(k) and k > 0):
+    k = _number_above(cfg["epipolar_loss_scale"], 0.0)
+    if k is None:
         raise InputFormatError(
             "option 'epipolar_loss_scale': expected a positive number (standard deviations "
             f"of a pair's epipolar distances), got {cfg['epipolar_loss_scale']!r}"

@@ -284,12 +284,7 @@ def _frame_jackknife(
     12 deg from the estimate, a jackknife of 1.4-6.3 deg; with 10 frames of drive 0005 (right
     within 0.12 deg / 2.6 cm) within 0.13 deg / 3.5 cm, a jackknife of 0.17-0.23 deg.
     """
-    n = len(obs.frames)
-    if n < 2:
-        raise InsufficientDataError(
-            "option frame_jackknife: needs at least 2 frames (leaves one out in turn), "
-            f"the data has {n}"
-        )
+    n = len(obs.frames)  # >= 2: checked by calibrate_scan_image before any work
     t0 = time.perf_counter()
     sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
     T_inv = se3.inverse(T)
