@@ -305,8 +305,7 @@ def _exact_pairs(pairs: list[Any], frames: list[int], scene: Any, T_wc: np.ndarr
 def bench_discrete_trials(
     steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True,
     image_scale: bool = True, told_m: float | None = None, tracks: str = "own",
-    exact_noise_px: float = 0.1, track_max_residual: float | None = None,
-    options: dict[str, Any] | None = None,
+    exact_noise_px: float = 0.1, options: dict[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """motion-discrete (joint, given fiducial motions) over scenario seeds: error and NEES.
 
@@ -323,7 +322,8 @@ def bench_discrete_trials(
     by the true camera rotation instead of the one the start and the noisy fiducial motions
     predict; ``exact`` the tracked first-image points with exact partners plus iid noise of
     ``exact_noise_px`` (``_exact_pairs``): image errors that are independent by construction.
-    ``options``: further motion-discrete options (``track_window``, ``epipolar_loss``, ...).
+    ``options``: further motion-discrete options (``track_max_residual``, ``track_window``,
+    ``epipolar_loss``, ...).
     """
     from camlidar.methods import motion_discrete as md
 
@@ -340,7 +340,7 @@ def bench_discrete_trials(
                              "fiducial_sigma_floor_deg": 0.002 if exact else 0.005,
                              "estimate_fiducial_sigma": estimate,
                              "estimate_image_scale": image_scale,
-                             "track_max_residual": track_max_residual, **(options or {})})
+                             **(options or {})})
     rows = []
     own_tracker = md.track_pairs
     for seed in seeds:
@@ -677,7 +677,8 @@ def main() -> int:
                                      "unobservable", "time_s", "failed"])
         if "f" in run:
             seeds = seed_list or list(range(2 if args.quick else 8))
-            f_options = {k: v for k, v in (("track_window", args.track_window),
+            f_options = {k: v for k, v in (("track_max_residual", args.track_max_residual),
+                                           ("track_window", args.track_window),
                                            ("epipolar_loss", args.epipolar_loss),
                                            ("epipolar_loss_scale", args.epipolar_loss_scale))
                          if v is not None}
@@ -692,8 +693,7 @@ def main() -> int:
                         image_scale=not args.no_image_scale,
                         told_m=None if args.fiducial_sigma_mm is None
                         else args.fiducial_sigma_mm / 1000, tracks=args.tracks,
-                        exact_noise_px=args.exact_noise_px,
-                        track_max_residual=args.track_max_residual, options=f_options)
+                        exact_noise_px=args.exact_noise_px, options=f_options)
                     out["discrete_trials"] += rows
                     out["discrete_trials_summary"].append(summary)
                     _table(rows, ["poses", "fiducial_noise_mm", "tracks", "told_mm",
