@@ -34,7 +34,12 @@ from camlidar.data.result import CalibrationResult
 from camlidar.errors import CalibrationError
 from camlidar.geometry import se3
 from camlidar.io.kitti import read_kitti_object, read_kitti_raw
-from camlidar.methods.targetless import calibrate_scan_image, default_config, make_cost
+from camlidar.methods.targetless import (
+    calibrate_scan_image,
+    default_config,
+    make_cost,
+    reflectivity_contrast_observations,
+)
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.pose_search import PoseChart
 from camlidar.progress import progress
@@ -109,6 +114,16 @@ VARIANTS: list[tuple[str, str, dict[str, Any]]] = [
     ("mi raw reflectivity", "mi", {"reflectivity_contrast": False}),
     ("nid raw reflectivity", "nid", {"reflectivity_contrast": False}),
     ("chi2 raw reflectivity", "chi2", {"reflectivity_contrast": False}),
+    # 28-: without the overlap floor (the default before min_overlap), and with a stated
+    # initial-guess uncertainty (init_uncertainty [cm, deg]: 9 more starts a global stage,
+    # the guess turned by +-deg about each axis and the 3 best points of a rotation grid
+    # over the stated box, and bounds around it)
+    ("mi min_overlap 0", "mi", {"min_overlap": 0.0}),
+    ("nid min_overlap 0", "nid", {"min_overlap": 0.0}),
+    ("mi init_uncertainty 20/10", "mi", {"init_uncertainty": [20.0, 10.0]}),
+    ("nid init_uncertainty 20/10", "nid", {"init_uncertainty": [20.0, 10.0]}),
+    ("mi init_uncertainty 10/5", "mi", {"init_uncertainty": [10.0, 5.0]}),
+    ("nid init_uncertainty 10/5", "nid", {"init_uncertainty": [10.0, 5.0]}),
 ]
 
 
@@ -123,10 +138,13 @@ def _err(T: np.ndarray, T_ref: np.ndarray) -> tuple[float, float, np.ndarray]:
 
 def reference_peak(obs: Any, stat: str, cfg: dict[str, Any]) -> tuple[Any, float]:
     """The statistic at its finest level (no visibility mask) and its peak next to the
-    reference: a 2 cm-step compass search from the KITTI reference. A trial whose end pose
-    scores above that peak failed because of the objective, not the search."""
+    reference: a 2 cm-step compass search from the KITTI reference. A trial off the
+    reference whose end pose scores above that peak failed because of the objective, not
+    the search. The histogram
+    statistics see the reflectivity as the method scores it (its local contrast when
+    ``reflectivity_contrast`` is on); only the statistic's own 10-vote floor applies."""
     pairs = prepare_pairs(
-        obs,
+        obs if stat == "edge" else reflectivity_contrast_observations(obs, cfg),
         obs.nominal,
         fov_margin_deg=float(cfg["fov_margin_deg"]),
         vertical_edges=bool(cfg["vertical_edges"]),
@@ -166,28 +184,34 @@ def real_study(
         ]
         for vlabel, stat, over in variants:
             cfg = {**default_config(stat), **over}
-            errs, secs, fails = [], [], 0
+            errs, secs, cpu, fails = [], [], [], 0
             sig = None
             ref_cost, ref_peak = reference_peak(obs, stat, cfg)
             above = 0
-            for T0 in starts:
+            for i_t, T0 in enumerate(starts):
                 init = CalibrationResult("start", (Extrinsic(T0, obs.rig_frame, obs.lidar_frame),))
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 try:
                     res = calibrate_scan_image(obs, stat, cfg, init, stat)
                 except CalibrationError:
                     fails += 1
                     continue
                 secs.append(time.perf_counter() - t0)
+                # CPU seconds too: the wall time follows the machine's load (shared cores)
+                cpu.append(time.process_time() - c0)
                 errs.append(_err(res.primary.T, T_ref))
-                above += int(float(ref_cost(res.primary.T[None])[0]) > ref_peak)
+                # Only a trial off the reference counts: a good one's end may score a little
+                # above the peak the coarse 2 cm-step search found.
+                off = not (errs[-1][0] < 0.5 and errs[-1][1] < 0.05)
+                above += int(off and float(ref_cost(res.primary.T[None])[0]) > ref_peak)
                 if verbose:
                     cands = " ".join(
                         f"{c['stage']}:{c['score']:.5f}"
                         for c in res.diagnostics.get("global_candidates", [])
                     )
                     print(
-                        f"    trial: {errs[-1][0]:.3f} deg {errs[-1][1] * 100:.1f} cm "
+                        f"    trial {i_t:2d}{' (off)' if off else ''}: {errs[-1][0]:.3f} deg "
+                        f"{errs[-1][1] * 100:.1f} cm "
                         f"{secs[-1]:.1f} s  final {res.diagnostics['cost']:.5f}  {cands}",
                         flush=True,
                     )
@@ -213,8 +237,10 @@ def real_study(
                     ]
                 ],
                 "mean_s": float(np.mean(secs)) if secs else float("nan"),
+                "mean_cpu_s": float(np.mean(cpu)) if cpu else float("nan"),
                 "reference_peak_score": ref_peak,
-                "trials_scored_above_reference_peak": above,
+                # trials off by more than 0.5 deg / 5 cm whose end scores above the peak
+                "off_trials_scored_above_reference_peak": above,
                 "crlb_sigma_mm_deg": None
                 if sig is None
                 else [float(v) for v in np.r_[sig[:3] * 1000, np.degrees(sig[3:])]],
@@ -224,7 +250,8 @@ def real_study(
                 f"  {label:26s} {vlabel:22s} {row['within_0.5deg_5cm']:5.0%} "
                 f"{row['within_0.2deg_3cm']:5.0%} "
                 f"rot {row['median_rot_deg']:.3f} deg  trans {row['median_trans_cm']:.1f} cm  "
-                f"{row['mean_s']:.1f} s  above ref. peak {above}/{trials}",
+                f"{row['mean_s']:.1f} s ({row['mean_cpu_s']:.1f} CPU s)  "
+                f"off and above ref. peak {above}/{trials}",
                 flush=True,
             )
     return rows

@@ -468,6 +468,9 @@ class HistogramCost:
         self._flat, self._off, self._wh = _flat_images(imgs)
         self._bandwidth: tuple[float, float] | None = None
         self._weights: tuple[F64, F64] | None = None
+        # Fewest votes a candidate needs for a score (else -inf): a statistic of a handful of
+        # votes is noise that can outscore the truth. Callers may raise it.
+        self.min_votes = 10
 
     @property
     def n_points(self) -> int:
@@ -521,7 +524,7 @@ class HistogramCost:
         return smooth_histogram(hist, self._fix_bandwidth(hist))
 
     def __call__(self, T_rig_lidar: F64) -> F64:
-        """(M,) scores (to maximise) of (M, 4, 4) candidates; -inf where nothing votes."""
+        """(M,) scores (to maximise) of (M, 4, 4) candidates; -inf under ``min_votes``."""
         hist = self.histograms(T_rig_lidar)
         if self.use_numba and self.statistic in STATISTICS:
             if self._weights is None:
@@ -538,7 +541,7 @@ class HistogramCost:
         else:
             s = score(self.smoothed(hist), self.statistic)
             n = hist.sum(axis=(1, 2))
-        return np.where(n >= 10, s, -np.inf)
+        return np.where(n >= self.min_votes, s, -np.inf)
 
     def point_votes(
         self, T_rig_lidar: F64, block_px: float = 32.0

@@ -9,9 +9,12 @@ Pipeline, all on ``T_rig_lidar`` (rig = first camera):
 1. start: ``--init`` result, else the data's nominal extrinsic (design or file value);
 2. global stage: coarse-to-fine compass searches from several starts and on one or more
    statistics (``coarse_statistic``; by default ``mi``/``chi2``/``nid`` run their own and
-   the ``edge`` stage, whose basin is wide on real streets), optional random restarts; the
-   candidate the method's statistic scores best goes on (multi-start, chosen by the
-   objective);
+   the ``edge`` stage, whose basin is wide on real streets), optional random restarts, and
+   for a stated ``init_uncertainty`` (how rough the guess is) the guess turned by that
+   angle about each axis and the best points of a rotation grid over it, with bounds that
+   hold the stated box; the candidate the method's
+   statistic scores best goes on (multi-start, chosen by the objective), and no histogram
+   candidate with under ``min_overlap`` of the guess's votes can win;
 3. local stage: Barzilai–Borwein ascent (seed 002 eq. 10–11) or Nelder–Mead (seed 001);
 4. covariance: the CRLB (seed 002 eq. 12–14) of the histogram model at the estimate, times
    the effective-sample-size factor of the votes' spatial correlation.
@@ -97,6 +100,13 @@ DEFAULTS: dict[str, Any] = {
     "final_step": 0.02,
     "restarts": 0,
     "coarse_restarts": 1,
+    # how rough the initial guess is, [cm, deg] per axis (a tape-measure guess: [20, 10]);
+    # [] = not stated. Sizes the global stage: more starts (_global_spread, _rotation_grid)
+    # and wider bounds
+    "init_uncertainty": [],
+    # a histogram candidate needs at least this fraction of the initial guess's votes
+    # (points projected into the images); 0 = only the statistic's own floor of 10 votes
+    "min_overlap": 0.25,
     "seed": 0,
     "fov_margin_deg": 15.0,
     "max_offset_m": 0.5,
@@ -323,6 +333,84 @@ def _frame_jackknife(
 _STATISTICS = ("mi", "chi2", "nid", "edge")
 
 
+def _init_uncertainty(config: Mapping[str, Any]) -> tuple[float, float] | None:
+    """Option ``init_uncertainty`` as (metres, radians) per axis, or None when not stated."""
+    raw = config.get("init_uncertainty", [])
+    if raw is None or (isinstance(raw, (list, tuple)) and len(raw) == 0):
+        return None
+    ok = isinstance(raw, (list, tuple)) and len(raw) == 2
+    vals = [v for v in raw if isinstance(v, (int, float)) and not isinstance(v, bool)] if ok else []
+    if not ok or len(vals) != 2 or not all(np.isfinite(v) and v > 0 for v in vals):
+        raise InputFormatError(
+            "option init_uncertainty: expected [] (not stated) or [cm, deg], how far the "
+            f"initial guess may be off per axis, both > 0 (e.g. [20, 10]), got {raw!r}"
+        )
+    cm, deg = float(vals[0]), float(vals[1])
+    if cm > 100.0 or deg > 30.0:
+        raise InputFormatError(
+            f"option init_uncertainty: at most [100, 30] (cm, deg), got {raw!r}; a guess "
+            "that rough needs a better one first (measure the mount, or a target-based method)"
+        )
+    return cm / 100.0, float(np.radians(deg))
+
+
+def _global_spread(unc: tuple[float, float] | None) -> list[F64]:
+    """Extra global-stage starts for a stated ``init_uncertainty`` (metres, radians).
+
+    Scaled chart coordinates around the initial guess: the guess turned by plus and minus
+    the stated angle about each rig axis (6 starts; every global stage gets them). On KITTI
+    drive 0005 from uniform +-20 cm / +-10 deg guesses (30 trials) the four search failures
+    were all rotations: 11-14 deg starts ending 12-15 deg off, at false peaks (chiefly in
+    yaw and roll) that the statistic scores about a quarter of the true one; translation
+    offsets up to 27 cm were recovered. Random restarts around the guess land farther from
+    the truth as often as nearer; these starts bracket it on each axis.
+    """
+    if unc is None:
+        return []
+    units = float(np.degrees(unc[1])) * 10.0  # PoseChart: 1 unit = 0.1 deg
+    out = []
+    for axis in (3, 4, 5):
+        for sign in (-1.0, 1.0):
+            s = np.zeros(6)
+            s[axis] = sign * units
+            out.append(s)
+    return out
+
+
+def _rotation_grid(unc: tuple[float, float] | None, per_side: int = 3) -> F64:
+    """(K, 6) scaled chart coordinates: rotations of the guess over a stated
+    ``init_uncertainty`` (metres, radians), a regular grid of ``2 per_side + 1`` angles per
+    rig axis from minus to plus the stated angle, the guess itself left out; (0, 6) when
+    none is stated."""
+    if unc is None:
+        return np.zeros((0, 6))
+    units = float(np.degrees(unc[1])) * 10.0  # PoseChart: 1 unit = 0.1 deg
+    a = np.linspace(-units, units, 2 * per_side + 1)
+    g = np.stack(np.meshgrid(a, a, a, indexing="ij"), axis=-1).reshape(-1, 3)
+    g = g[np.any(g != 0.0, axis=1)]
+    return np.column_stack([np.zeros((g.shape[0], 3)), g])
+
+
+def _spread_starts(grid: F64, scores: F64, step: float, count: int = 6) -> list[F64]:
+    """The ``count`` best-scoring grid rotations (``_rotation_grid``), at most one per
+    neighbourhood: a point within one grid ``step`` (every axis) of a better one already
+    taken is skipped, so the starts go to separate hills, not the flanks of one.
+
+    The axis turns (``_global_spread``) miss a guess turned about a combined axis: on the
+    simulated garage, 8 deg (4.6 deg about each axis) left them 2-6 deg off, while a grid
+    point near the truth scores above the rest at the coarsest level and starts inside the
+    basin.
+    """
+    order = [i for i in np.argsort(-scores, kind="stable") if np.isfinite(scores[i])]
+    taken: list[int] = []
+    for i in order:
+        if all(np.max(np.abs(grid[i, 3:] - grid[j, 3:])) > step * 1.01 for j in taken):
+            taken.append(int(i))
+        if len(taken) == count:
+            break
+    return [grid[i] for i in taken]
+
+
 def _global_stages(
     statistic: str, config: Mapping[str, Any]
 ) -> list[tuple[str, Mapping[str, Any]]]:
@@ -398,6 +486,14 @@ def calibrate_scan_image(
             "option frame_jackknife: needs at least 2 frames (leaves one out in turn), "
             f"the data has {len(obs.frames)}"
         )
+    unc = _init_uncertainty(config)
+    min_overlap = config.get("min_overlap", 0.0)
+    if (isinstance(min_overlap, bool) or not isinstance(min_overlap, (int, float))
+            or not 0.0 <= float(min_overlap) < 1.0):
+        raise InputFormatError(
+            "option min_overlap: expected a fraction 0 (off) .. below 1 of the initial "
+            f"guess's votes, got {min_overlap!r}"
+        )
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
     if any(not b >= 0 for b in levels):
         raise InputFormatError(f"option blur_levels_px: blur must be >= 0, got {levels}")
@@ -443,8 +539,24 @@ def calibrate_scan_image(
     max_rad = float(np.radians(float(config["max_offset_deg"])))
     if not (max_m > 0 and max_rad > 0):
         raise InputFormatError("options max_offset_m and max_offset_deg must be positive")
+    if unc is not None:
+        # The truth may sit at a corner of the stated box (sqrt(3) x per axis): the search
+        # region keeps a quarter more than that.
+        max_m = max(max_m, 1.25 * np.sqrt(3.0) * unc[0])
+        max_rad = max(max_rad, 1.25 * np.sqrt(3.0) * unc[1])
 
     stages = _global_stages(statistic, config)
+
+    def _overlap_floor(c: HistogramCost | EdgeCost) -> HistogramCost | EdgeCost:
+        # A statistic of a few votes is noise: on KITTI drive 0005, from a guess 17 cm /
+        # 11 deg off (mostly pitch), the own search climbed to a pose 20 deg off where 10 of
+        # 2e5 points still project, and its MI (0.079) beat the true peak's (0.005). From
+        # +-20 cm / +-10 deg guesses the truth kept at least 0.75 of the guess's votes on
+        # every KITTI set (30 guesses each).
+        if isinstance(c, HistogramCost) and min_overlap > 0:
+            c.min_votes = max(c.min_votes, int(np.ceil(min_overlap * c.votes(T_start))))
+        return c
+
     cost_cache: dict[tuple[str, float, int, bool], HistogramCost | EdgeCost] = {}
 
     def raw_cost_at(
@@ -453,12 +565,13 @@ def calibrate_scan_image(
     ) -> HistogramCost | EdgeCost:
         pp = coarse_pairs if coarse else pairs
         if cfg["visibility"]:  # the mask depends on the pose: no reuse
-            return make_cost(stat, pp, cfg, level_blur, visibility_mask(pp, T_ref))
+            return _overlap_floor(make_cost(stat, pp, cfg, level_blur,
+                                            visibility_mask(pp, T_ref)))
         # Without visibility a level's cost does not depend on the pose: build it once (the
         # blurred images, bins and compacted points) for every start and stage.
         key = (stat, level_blur, id(cfg), coarse and pp is not pairs)
         if key not in cost_cache:
-            cost_cache[key] = make_cost(stat, pp, cfg, level_blur, None)
+            cost_cache[key] = _overlap_floor(make_cost(stat, pp, cfg, level_blur, None))
         return cost_cache[key]
 
     def cost_at(
@@ -474,19 +587,35 @@ def calibrate_scan_image(
     # scored by *this* statistic at the finest level (after a small-step search on it when
     # the stage used another one); the best goes on to the local stage. Multi-start, choose
     # by the objective. ``restarts`` counts the own stage's random restarts,
-    # ``coarse_restarts`` each other stage's.
+    # ``coarse_restarts`` each other stage's; a stated ``init_uncertainty`` adds the
+    # ``_global_spread`` turns and the best separate points of a ``_rotation_grid``.
     def random_start() -> F64:
         return chart0.transform(
             np.concatenate([rng.uniform(-10, 10, 3), rng.uniform(-30, 30, 3)])
         )
 
     chart0 = PoseChart(T_start)
+    spread: list[F64] = []
+    if unc is not None and config["global_search"]:
+        # A rotation grid over the stated box, scored by this statistic at its coarsest
+        # level at the guess's translation; its best separate points start every stage.
+        grid = _rotation_grid(unc)
+        first_own = ([float(b) for b in config["blur_levels_px"]] or [0.0])[0]
+        grid_scores = chart0.evaluate(cost_at(first_own, T_start, coarse=True), grid)
+        evals += grid.shape[0]
+        step = float(grid[:, 3:].max()) / 3.0
+        spread = [chart0.transform(g) for g in _global_spread(unc)
+                  + _spread_starts(grid, grid_scores, step, count=3)]
     best: tuple[float, F64] | None = None
     candidates: list[dict[str, Any]] = []
     own: tuple[str, Mapping[str, Any]] = (statistic, config)
     run_stages = stages if config["global_search"] else [own]
+
+    # The spread starts go to every stage: on KITTI the edge stage's candidate from one of
+    # them won, on the simulated garage (whose textures mislead the edge score) the own
+    # stage's.
     n_runs = sum(
-        1 + (k > 0) + (restarts if st == statistic else coarse_restarts)
+        1 + (k > 0) + (restarts if st == statistic else coarse_restarts) + len(spread)
         for k, (st, _) in enumerate(run_stages)
     )
     # Later stages' starts depend on earlier results: step the bar by hand.
@@ -502,13 +631,13 @@ def calibrate_scan_image(
                 raw_cost_at(first_blur, T_start, global_stat, global_cfg, coarse=True)
             except InsufficientDataError as exc:
                 skipped.append(f"{global_stat} stage skipped: {exc}")
-                for _ in range(1 + (k > 0) + n_random):
+                for _ in range(1 + (k > 0) + n_random + len(spread)):
                     next(bar_it, None)
                 continue
         stage_starts = [T_start]
         if k > 0 and best is not None:
             stage_starts.append(best[1])
-        stage_starts += [random_start() for _ in range(n_random)]
+        stage_starts += [random_start() for _ in range(n_random)] + spread
         for Tc in stage_starts:
             next(bar_it, None)
             if config["global_search"]:
@@ -627,6 +756,9 @@ def calibrate_scan_image(
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
         ],
         "global_stages_skipped": skipped,
+        # the region around the start the searches stay in (max_offset_m / _deg, widened
+        # to a stated init_uncertainty's box)
+        "search_bounds_cm_deg": [round(max_m * 100.0, 1), round(float(np.degrees(max_rad)), 2)],
         "seconds": round(time.perf_counter() - t0, 3),
         "covariance": "CRLB (seed 002 eq. 14) times the effective-sample-size factor of "
         f"correlated votes (score scatter over {block_px:g} px image blocks)"

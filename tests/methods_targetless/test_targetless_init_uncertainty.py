@@ -1,0 +1,161 @@
+"""Options init_uncertainty (a rough initial guess sizes the global stage) and min_overlap."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from camlidar.costs.scan_image_cost import HistogramCost
+from camlidar.data.extrinsic import Extrinsic
+from camlidar.data.result import CalibrationResult
+from camlidar.errors import InputFormatError
+from camlidar.geometry import se3
+from camlidar.methods.registry import get_method, resolve_config
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+
+@pytest.fixture(scope="module")
+def garage():  # type: ignore[no-untyped-def]
+    return simulate_spinning_lidar(1, scene="garage", n_scans=6, width=414, height=125)
+
+
+def _rough_guess(T_true: np.ndarray) -> CalibrationResult:
+    # A tape-measure guess: 10 cm off on every axis and turned 10 deg about the camera's
+    # vertical axis (yaw).
+    T0 = se3.se3_exp(np.r_[0.1, -0.1, 0.1, 0.0, np.radians(10.0), 0.0]) @ T_true
+    return CalibrationResult("guess", (Extrinsic(T0, "cam0", "lidar"),))
+
+
+def _errors(T: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
+    d = se3.se3_log(T @ se3.inverse(T_true))
+    return float(np.degrees(np.linalg.norm(d[3:]))), float(np.linalg.norm(d[:3]))
+
+
+@pytest.fixture(scope="module")
+def runs(garage):  # type: ignore[no-untyped-def]
+    """The default and init_uncertainty=[20, 10] from the rough guess; the default's
+    histogram costs are kept to check their vote floor."""
+    import camlidar.methods.targetless as tl
+
+    m = get_method("mi")
+    init = _rough_guess(garage.truth.primary.T)
+    built: list[Any] = []
+    real = tl.make_cost
+
+    def keep(*args: Any, **kwargs: Any) -> Any:
+        c = real(*args, **kwargs)
+        built.append(c)
+        return c
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(tl, "make_cost", keep)
+    try:
+        default = m.calibrate(garage.observations, resolve_config(m, {"covariance": False}),
+                              init)
+    finally:
+        mp.undo()
+    cfg = resolve_config(m, {"covariance": False, "init_uncertainty": [20.0, 10.0]})
+    stated = m.calibrate(garage.observations, cfg, init)
+    return init, default, stated, built
+
+
+def test_options_are_checked(garage) -> None:  # type: ignore[no-untyped-def]
+    m = get_method("mi")
+    obs = garage.observations
+    for bad in ([20.0], [0.0, 10.0], [20.0, -1.0], [20.0, float("nan")], [True, 10.0],
+                ["20", 10.0], [150.0, 10.0], [20.0, 45.0]):
+        with pytest.raises(InputFormatError, match="init_uncertainty"):
+            m.calibrate(obs, resolve_config(m, {"init_uncertainty": bad}), None)
+    with pytest.raises(InputFormatError, match="init_uncertainty"):
+        resolve_config(m, {"init_uncertainty": "20,10"})
+    for bad_f in (1.0, -0.1, 2):
+        with pytest.raises(InputFormatError, match="min_overlap"):
+            m.calibrate(obs, resolve_config(m, {"min_overlap": bad_f}), None)
+    with pytest.raises(InputFormatError, match="min_overlap"):
+        resolve_config(m, {"min_overlap": True})
+
+
+def test_spread_turns_the_guess_by_the_stated_angle_about_each_axis() -> None:
+    from camlidar.methods.targetless import _global_spread
+    from camlidar.optim.pose_search import PoseChart
+
+    assert _global_spread(None) == []
+    S = _global_spread((0.2, np.radians(10.0)))
+    assert len(S) == 6
+    T0 = se3.se3_exp(np.r_[0.1, 0.2, -0.3, 0.1, -0.2, 0.3])
+    chart = PoseChart(T0)
+    turns = set()
+    for s in S:
+        d = se3.se3_log(chart.transform(s) @ se3.inverse(T0))
+        assert np.allclose(d[:3], 0.0, atol=1e-12)
+        u = d[3:] / np.radians(10.0)  # a unit vector along one rig axis, either sign
+        k = int(np.argmax(np.abs(u)))
+        assert np.allclose(np.abs(u), np.eye(3)[k], atol=1e-9)
+        turns.add((k, float(np.sign(u[k]))))
+    assert turns == {(k, sg) for k in range(3) for sg in (-1.0, 1.0)}
+
+
+def test_rotation_grid_starts_take_the_best_separate_hills() -> None:
+    from camlidar.methods.targetless import _rotation_grid, _spread_starts
+
+    assert _rotation_grid(None).shape == (0, 6)
+    grid = _rotation_grid((0.2, np.radians(9.0)))
+    # 7 angles per axis over -9..9 deg (0.1 deg units), the guess itself left out.
+    assert grid.shape == (7**3 - 1, 6)
+    assert np.all(grid[:, :3] == 0.0) and np.isclose(np.abs(grid[:, 3:]).max(), 90.0)
+    assert not np.any(np.all(grid == 0.0, axis=1))
+    # Two hills: the best grid point, its neighbour (one step away: skipped), a second hill
+    # and a point scored -inf (never taken).
+    step = 30.0
+    peak_a, peak_b = np.r_[0, 0, 0, 30.0, -60.0, 90.0], np.r_[0, 0, 0, -90.0, 30.0, 0.0]
+    scores = np.maximum(-np.linalg.norm(grid - peak_a, axis=1),
+                        -np.linalg.norm(grid - peak_b, axis=1) - 5.0)
+    scores[np.all(grid == np.r_[0, 0, 0, 90.0, 90.0, 90.0], axis=1)] = -np.inf
+    starts = _spread_starts(grid, scores, step, count=2)
+    assert len(starts) == 2
+    assert np.allclose(starts[0], peak_a) and np.allclose(starts[1], peak_b)
+    more = _spread_starts(grid, scores, step, count=400)
+    taken = np.array(more)
+    gaps = np.abs(taken[:, None, 3:] - taken[None, :, 3:]).max(axis=2) + np.eye(len(more)) * 1e9
+    assert gaps.min() > step  # no two starts are grid neighbours
+    assert not any(np.allclose(t, np.r_[0, 0, 0, 90.0, 90.0, 90.0]) for t in more)
+
+
+def test_stated_uncertainty_recovers_a_10_deg_yaw_guess(garage, runs) -> None:  # type: ignore[no-untyped-def]
+    _, default, stated, _ = runs
+    T_true = garage.truth.primary.T
+    rot, _ = _errors(default.primary.T, T_true)
+    assert rot > 2.0, rot  # the default's starts do not reach the basin from 10 deg in yaw
+    rot, trans = _errors(stated.primary.T, T_true)
+    assert rot < 0.1 and trans < 0.01, (rot, trans)
+    # Nine more starts for each global stage (the own and the edge stage): six turns about
+    # the axes and the three best separate points of the rotation grid.
+    stages = [c["stage"] for c in stated.diagnostics["global_candidates"]]
+    assert stages == ["mi"] * 10 + ["edge"] * 12, stages
+    assert len(default.diagnostics["global_candidates"]) == 4
+    # The search region holds the stated box's corner (sqrt(3) x 10 deg) with a quarter to
+    # spare; 20 cm x sqrt(3) x 1.25 stays inside the default 50 cm.
+    assert stated.diagnostics["search_bounds_cm_deg"] == [50.0, 21.65]
+    assert default.diagnostics["search_bounds_cm_deg"] == [50.0, 15.0]
+
+
+def test_histogram_candidates_keep_a_quarter_of_the_guess_votes(runs) -> None:  # type: ignore[no-untyped-def]
+    init, _, _, built = runs
+    T0 = init.primary.T
+    hist = [c for c in built if isinstance(c, HistogramCost)]
+    assert hist
+    for c in hist:
+        assert c.min_votes == int(np.ceil(0.25 * c.votes(T0)))
+    c = hist[-1]
+    # Turned 16 deg about its x axis, the camera sees past most of the scan: 14 % of the
+    # guess's votes, under the floor.
+    T_up = se3.se3_exp(np.r_[0.0, 0.0, 0.0, np.radians(-16.0), 0.0, 0.0]) @ T0
+    v = c.votes(T_up)
+    assert 10 <= v < c.min_votes, (v, c.min_votes)
+    floor = c.min_votes
+    assert np.isneginf(c(T_up[None])[0]) and np.isfinite(c(T0[None])[0])
+    c.min_votes = 10  # the statistic's own floor (min_overlap=0) scores it
+    assert np.isfinite(c(T_up[None])[0])
+    c.min_votes = floor
