@@ -122,8 +122,16 @@ def simulate_motion_lrf(
     image_noise: float = 0.01,
     range_noise: float = 0.01,
     rotation_amplitude_deg: float = 30.0,
+    supersample: int = 1,
 ) -> SimulatedDataset:
-    """Simulate a motion sequence; see the module docstring and the scenario options."""
+    """Simulate a motion sequence; see the module docstring and the scenario options.
+
+    ``supersample`` = k renders each pixel as the mean of k x k rays on a regular grid
+    over it (:func:`camlidar.sim.camera_sim.render`), as a real pixel integrates the light
+    over its area; 1 (the default) casts one ray through the pixel centre, which point
+    samples the texture. The random stream does not depend on k (the image noise is drawn
+    per pixel), so the scans, motions and noise are the same draws for every k.
+    """
     if motion not in ("planar", "general"):
         raise InputFormatError(f"motion: 'planar' or 'general', got {motion!r}")
     if steps < 3:
@@ -134,6 +142,12 @@ def simulate_motion_lrf(
                     ("rotation_amplitude_deg", rotation_amplitude_deg)):
         if not (v >= 0 and math.isfinite(v)):
             raise InputFormatError(f"{name}: must be a non-negative number, got {v}")
+    if (isinstance(supersample, bool) or not isinstance(supersample, (int, float, np.integer))
+            or not (math.isfinite(supersample) and supersample >= 1
+                    and int(supersample) == supersample)):
+        raise InputFormatError(
+            "supersample: expected a whole number >= 1 (rays per pixel side), got "
+            f"{supersample!r}")
     rng = np.random.default_rng(seed)
     scene = motion_lrf_scene(rng, complexity, texture)
     if motion == "planar":
@@ -157,7 +171,8 @@ def simulate_motion_lrf(
         light = np.array([0.3, -0.2, 1.0])
         imgs = tuple(
             render(scene, camera, T_world_cam[k], light_dir_world=light, ambient=0.6,
-                   noise_sigma=image_noise, rng=rng, stamp=float(traj.stamps[k]))[0]
+                   noise_sigma=image_noise, rng=rng, stamp=float(traj.stamps[k]),
+                   supersample=int(supersample))[0]
             for k in range(steps)
         )
     A_true = np.array([se3.inverse(T_world_cam[k]) @ T_world_cam[k + 1] for k in range(steps - 1)])
@@ -203,6 +218,9 @@ register_scenario(
             Option("range_noise", float, 0.01, "LRF range noise std, metres"),
             Option("rotation_amplitude_deg", float, 30.0,
                    "general motion: peak rotation of the rig about each axis, degrees"),
+            Option("supersample", int, 1,
+                   "rays per pixel side, averaged (1: one ray through each pixel centre, "
+                   "which point samples the texture; 2-3 integrate it over the pixel)"),
         ),
         simulate=simulate_motion_lrf,
         quick={"steps": 10},
