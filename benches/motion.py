@@ -25,7 +25,8 @@
     that many draws, ``honest_95``), and the offset the image tracks add.
 
     python benches/motion.py [--quick] [--sections abcdefgh] [--fiducial-noise-mm 0.5,1,2]
-        [--tracks own|truth-predicted|exact]
+        [--tracks own|truth-predicted|exact] [--supersample K] [--track-affine]
+        [--track-errors]
 """
 
 from __future__ import annotations
@@ -302,10 +303,59 @@ def _exact_pairs(pairs: list[Any], frames: list[int], scene: Any, T_wc: np.ndarr
     return out
 
 
+def _track_error_stats(pairs: list[Any], frames: list[int], scene: Any, T_wc: np.ndarray,
+                       focal: float) -> dict[str, Any]:
+    """The tracks of a run against their exact partners (as ``_exact_pairs`` finds them,
+    without noise): the error across the true epipolar line, the part the epipolar distance
+    sees, as the median over the pairs of its robust sigma (1.4826 x MAD, px) for pairs 1, 2,
+    3 frames apart; and the correlation of one corner's 2D error (below 2 px) between the
+    pairs (a, a + 1) and (a, a + 2), which share the first image and its corners."""
+    from camlidar.sim.raycast import raycast
+
+    by_gap: dict[int, list[float]] = {}
+    errs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+    for p in pairs:
+        a, b = frames[p.span[0]], frames[p.span[1]]
+        Ta, Tb = T_wc[a], T_wc[b]
+        rays = np.column_stack([p.x0, np.ones(len(p.x0))])
+        hit = raycast(scene, Ta[:3, 3],
+                      se3.transform_points(se3.make_transform(Ta[:3, :3], np.zeros(3)), rays))
+        P_w = np.where(hit.hit[:, None], hit.point, 0.0)
+        back = P_w - Tb[:3, 3]
+        seen = raycast(scene, Tb[:3, 3], back)
+        P_b = se3.transform_points(se3.inverse(Tb), P_w)
+        ok = (hit.hit & seen.hit & (np.abs(seen.range - np.linalg.norm(back, axis=1)) < 1e-3)
+              & (P_b[:, 2] > 0.05))
+        x0, e = p.x0[ok], (p.x1[ok] - P_b[ok, :2] / P_b[ok, 2:3]) * focal
+        T_ba = se3.inverse(Tb) @ Ta
+        line = np.column_stack([x0, np.ones(len(x0))]) @ (se3.hat(T_ba[:3, 3])
+                                                           @ T_ba[:3, :3]).T
+        e_perp = np.sum(e * line[:, :2], axis=1) / np.linalg.norm(line[:, :2], axis=1)
+        by_gap.setdefault(b - a, []).append(
+            float(1.4826 * np.median(np.abs(e_perp - np.median(e_perp)))))
+        small = np.linalg.norm(e, axis=1) < 2.0
+        errs[(a, b)] = (x0[small], e[small])
+    num = d1 = d2 = 0.0
+    for (a, b), (x0, e) in errs.items():
+        if b - a != 1 or (a, a + 2) not in errs:
+            continue
+        x0b, eb = errs[(a, a + 2)]
+        where = {tuple(v): i for i, v in enumerate(x0b)}
+        idx = [(i, where[tuple(v)]) for i, v in enumerate(x0) if tuple(v) in where]
+        if idx:
+            i1, i2 = np.array(idx).T
+            num += float(np.sum(e[i1] * eb[i2]))
+            d1 += float(np.sum(e[i1] ** 2))
+            d2 += float(np.sum(eb[i2] ** 2))
+    return {"track_perp_px": " ".join(f"{np.median(by_gap[g]):.3f}" for g in sorted(by_gap)),
+            "track_corr_1v2": num / np.sqrt(d1 * d2) if d1 * d2 > 0 else float("nan")}
+
+
 def bench_discrete_trials(
     steps: int, seeds: list[int], fiducial_noise_m: float = 0.002, estimate: bool = True,
     image_scale: bool = True, told_m: float | None = None, tracks: str = "own",
     exact_noise_px: float = 0.1, options: dict[str, Any] | None = None,
+    supersample: int = 1, track_affine: bool = False, track_errors: bool = False,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """motion-discrete (joint, given fiducial motions) over scenario seeds: error and NEES.
 
@@ -323,7 +373,11 @@ def bench_discrete_trials(
     predict; ``exact`` the tracked first-image points with exact partners plus iid noise of
     ``exact_noise_px`` (``_exact_pairs``): image errors that are independent by construction.
     ``options``: further motion-discrete options (``track_max_residual``, ``track_window``,
-    ``epipolar_loss``, ...).
+    ``epipolar_loss``, ...). ``supersample``: the scenario's rays per pixel side (1 point
+    samples the texture; the scenes, paths and noise draws are the same for every value).
+    ``track_affine``: motion-discrete's ``track_affine`` (every track refined under an
+    affine patch warp). ``track_errors``: each row also gets ``_track_error_stats`` of the pairs the
+    method tracked.
     """
     from camlidar.methods import motion_discrete as md
 
@@ -340,13 +394,14 @@ def bench_discrete_trials(
                              "fiducial_sigma_floor_deg": 0.002 if exact else 0.005,
                              "estimate_fiducial_sigma": estimate,
                              "estimate_image_scale": image_scale,
+                             "track_affine": track_affine,
                              **(options or {})})
     rows = []
     own_tracker = md.track_pairs
     for seed in seeds:
         ds = sc.simulate(seed=seed, motion="general", steps=steps, images=True,
                          motion_noise_m=fiducial_noise_m,
-                         motion_noise_deg=0.0 if exact else 0.05)
+                         motion_noise_deg=0.0 if exact else 0.05, supersample=supersample)
         if tracks != "own":
             X_t, B_t = _true_steps(seed, steps)
             focal = float(ds.observations.camera.K[0, 0])
@@ -363,12 +418,28 @@ def bench_discrete_trials(
                                     exact_noise_px, focal, noise_rng), reasons
 
             md.track_pairs = replaced
+        caught: list[Any] = []
+        if track_errors:
+            inner = md.track_pairs
+
+            def recording(obs: Any, cfg_: Any, setup: Any, X: Any, B: Any,
+                          inner: Any = inner, caught: list[Any] = caught) -> Any:
+                pairs, reasons = inner(obs, cfg_, setup, X, B)
+                caught.append((pairs, setup.frames))
+                return pairs, reasons
+
+            md.track_pairs = recording
         t0 = time.perf_counter()
         try:
             r = m.calibrate(ds.observations, cfg, None)
         finally:
             md.track_pairs = own_tracker
         dt = time.perf_counter() - t0
+        track_stats: dict[str, Any] = {}
+        if caught:
+            track_stats = _track_error_stats(caught[0][0], caught[0][1],
+                                             *_scenario_cameras(seed, steps),
+                                             float(ds.observations.camera.K[0, 0]))
         e = compare_results(r, ds.truth)[0]
         truth = ds.truth.extrinsics[0]
         est = r.get(truth.parent, truth.child)
@@ -396,11 +467,13 @@ def bench_discrete_trials(
                      "sigma_xyz_mm": " ".join(f"{v:.1f}" for v in sig_xyz),
                      # The error in reported sigmas along each axis (|z| ~ 1 if honest).
                      "z_xyz": " ".join(f"{v:+.2f}" for v in err_xyz / sig_xyz),
+                     **track_stats,
                      "_z": (err_xyz / sig_xyz).tolist()})
     a = np.array([[r["rot_err_deg"], r["trans_err_mm"], r["nees"]] for r in rows])
     z2 = np.mean(np.array([r.pop("_z") for r in rows]) ** 2, axis=0)
     summary = {"poses": steps, "fiducial_noise_mm": 1000 * fiducial_noise_m,
                "tracks": tracks, "estimated": estimate, "trials": len(rows),
+               "supersample": supersample, "track_affine": track_affine,
                "rot_err_deg_median": float(np.median(a[:, 0])),
                "rot_err_deg_max": float(np.max(a[:, 0])),
                "trans_err_mm_median": float(np.median(a[:, 1])),
@@ -494,7 +567,7 @@ def _honest_eigen_range(draws: int, trials: int = 4000) -> str:
 
 def bench_discrete_fixed_scene(
     steps: int, seed: int, draws: int, noise_mm: float, image_scale: bool,
-    estimate_fiducial: bool = False, draw_seed: int = 1234,
+    estimate_fiducial: bool = False, draw_seed: int = 1234, supersample: int = 1,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Scene and images fixed, only the fiducial noise redrawn: does the covariance match?
 
@@ -511,7 +584,7 @@ def bench_discrete_fixed_scene(
 
     ds = get_scenario("motion-lrf").simulate(seed=seed, motion="general", steps=steps,
                                              images=True, motion_noise_m=0.0,
-                                             motion_noise_deg=0.0)
+                                             motion_noise_deg=0.0, supersample=supersample)
     X = ds.truth.extrinsics[0].T
     cfg = {**md.DEFAULTS}
     setup = md.discrete_setup(ds.observations, cfg)
@@ -617,6 +690,20 @@ def main() -> int:
                     help="section (f): motion-discrete's epipolar_loss (joint solve)")
     ap.add_argument("--epipolar-loss-scale", type=float, default=None,
                     help="section (f): motion-discrete's epipolar_loss_scale (sigmas)")
+    ap.add_argument("--supersample", type=int, default=1,
+                    help="sections (f), (h): the scenario's rays per pixel side, averaged "
+                         "(default 1: one ray per pixel centre, point-sampled texture)")
+    ap.add_argument("--covariance", default=None, metavar="KIND[:LAG]",
+                    help="section (f): motion-discrete's covariance (sandwich, jackknife, "
+                         "model) and optionally its covariance_lag, e.g. jackknife or "
+                         "sandwich:3")
+    ap.add_argument("--track-affine", action="store_true",
+                    help="section (f): motion-discrete's track_affine (each track refined "
+                         "under an affine patch warp)")
+    ap.add_argument("--track-errors", action="store_true",
+                    help="section (f): also measure the tracks against their exact partners "
+                         "(robust sigma across the epipolar line by frames apart, px; one "
+                         "corner's error correlation between pairs sharing the first image)")
     ap.add_argument("--fixed-fiducial-sigma", action="store_true",
                     help="section (f): estimate_fiducial_sigma=false (the method takes the "
                          "fiducial noise as given)")
@@ -634,6 +721,8 @@ def main() -> int:
         seed_list = [int(v) for v in args.seeds.split(",")] if args.seeds else []
     except ValueError:
         ap.error("--seeds: whole numbers, e.g. 0,3,7")
+    if args.supersample < 1:
+        ap.error("--supersample: a whole number >= 1")
     run = set(args.sections)
     print("command: python " + " ".join(sys.argv))
     print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()} "
@@ -682,6 +771,11 @@ def main() -> int:
                                            ("epipolar_loss", args.epipolar_loss),
                                            ("epipolar_loss_scale", args.epipolar_loss_scale))
                          if v is not None}
+            if args.covariance is not None:
+                kind, _, lag = args.covariance.partition(":")
+                f_options["covariance"] = kind
+                if lag:
+                    f_options["covariance_lag"] = lag if lag == "auto" else int(lag)
             out["discrete_trials"], out["discrete_trials_summary"] = [], []
             for n_poses in poses or [steps]:
                 for mm in noises_mm:
@@ -693,7 +787,9 @@ def main() -> int:
                         image_scale=not args.no_image_scale,
                         told_m=None if args.fiducial_sigma_mm is None
                         else args.fiducial_sigma_mm / 1000, tracks=args.tracks,
-                        exact_noise_px=args.exact_noise_px, options=f_options)
+                        exact_noise_px=args.exact_noise_px, options=f_options,
+                        supersample=args.supersample, track_affine=args.track_affine,
+                        track_errors=args.track_errors)
                     out["discrete_trials"] += rows
                     out["discrete_trials_summary"].append(summary)
                     _table(rows, ["poses", "fiducial_noise_mm", "tracks", "told_mm",
@@ -701,7 +797,9 @@ def main() -> int:
                                   "pairs",
                                   "image_variance_factor", "fiducial_sigma_used_mm",
                                   "rot_err_deg", "trans_err_mm", "nees", "err_xyz_mm",
-                                  "sigma_xyz_mm", "z_xyz", "time_s"])
+                                  "sigma_xyz_mm", "z_xyz", "time_s"]
+                           + (["track_perp_px", "track_corr_1v2"] if args.track_errors
+                              else []))
             _table(out["discrete_trials_summary"], list(out["discrete_trials_summary"][0]))
         if "g" in run:
             seeds = seed_list or list(range(2 if args.quick else 8))
@@ -737,7 +835,7 @@ def main() -> int:
                     rows, summary = bench_discrete_fixed_scene(
                         n_poses, seed, draws, mm, image_scale=not args.no_image_scale,
                         estimate_fiducial=not args.fixed_fiducial_sigma,
-                        draw_seed=args.draw_seed)
+                        draw_seed=args.draw_seed, supersample=args.supersample)
                     out["fixed_scene"] += rows
                     out["fixed_scene_summary"].append(summary)
                     _table([summary], list(summary))
@@ -766,6 +864,14 @@ def main() -> int:
         part += "_" + args.epipolar_loss
     if "f" in run and args.epipolar_loss_scale is not None:
         part += f"_loss{args.epipolar_loss_scale:g}"
+    if "f" in run and args.covariance is not None:
+        part += "_cov" + args.covariance.replace(":", "-")
+    if ("f" in run or "h" in run) and args.supersample != 1:
+        part += f"_ss{args.supersample}"
+    if "f" in run and args.track_affine:
+        part += "_affine"
+    if "f" in run and args.track_errors:
+        part += "_trackerrors"
     if "g" in run and args.pair_steps != "1,2,3":
         part += "_pairs" + args.pair_steps.replace(",", "-")
     if "g" in run or "h" in run:

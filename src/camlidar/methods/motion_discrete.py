@@ -32,7 +32,11 @@ odometry). Pipeline:
    ranked Hausdorff distance of its scans + a weak odometry prior), until ``X`` settles; it
    lets ``X`` absorb the fiducial motions' errors, which the joint solve weighs. The joint
    solve's epipolar distances enter through ``epipolar_loss`` (Huber, default, or Cauchy)
-   at ``epipolar_loss_scale`` standard deviations of the pair's distances;
+   at ``epipolar_loss_scale`` standard deviations of the pair's distances. The covariance
+   of ``X`` is cluster-robust (``covariance="sandwich"``: the pairs grouped by their first
+   frame, never below the model's); ``"jackknife"`` counts each group by its leave-one-out
+   influence on ``X``, and ``covariance_lag`` (0 default; a number of frames, or ``"auto"``:
+   the largest pair step) takes groups that many frames apart as correlated (lag window);
 5. optionally (``retrack``) the correspondences are tracked again with the rotations the
    solution predicts, and the joint solve repeated.
 
@@ -71,6 +75,10 @@ DEFAULTS: dict[str, Any] = {
     "sigma_px": 0.5,
     "estimate_sigma": True,
     "covariance": "sandwich",
+    # Lag window of the sandwich over the pairs' first frames (steps): None or 0 (off), a
+    # whole number, or "auto" (the largest of pair_steps: the pairs whose first frames are
+    # that close share an image).
+    "covariance_lag": None,
     "fiducial_sigma_m": 0.005,
     "fiducial_sigma_deg": 0.1,
     "estimate_fiducial_sigma": True,
@@ -86,6 +94,10 @@ DEFAULTS: dict[str, Any] = {
     "track_fb_px": 0.25,
     # None, or k: drop tracks whose Lucas-Kanade residual exceeds k x the pair's median.
     "track_max_residual": None,
+    # Refine every track under an affine patch warp (track_features(affine=True)): follows
+    # the shear and scale between views that translational patches cannot; about 3x the
+    # tracking time. Off: not better on every seed (README).
+    "track_affine": False,
     # Robust loss of the joint solve's epipolar distances ("huber" or "cauchy") and its
     # threshold / scale in standard deviations of a pair's distances.
     "epipolar_loss": "huber",
@@ -170,6 +182,24 @@ def _loss_scale(cfg: Mapping[str, Any]) -> float:
     return k
 
 
+def _covariance_lag(cfg: Mapping[str, Any], steps: list[int]) -> int:
+    """Option ``covariance_lag``: ``None`` (0), a whole number of steps >= 0, or ``"auto"``
+    (the largest of ``steps``, the pair steps in use)."""
+    value = cfg["covariance_lag"]
+    if value is None:
+        return 0
+    if isinstance(value, str) and value == "auto":
+        return max(steps)
+    lag = _number_above(value, -1.0)
+    if isinstance(value, bool) or lag is None or lag != int(lag):
+        raise InputFormatError(
+            "option 'covariance_lag': expected null or a whole number of frames >= 0 (null or "
+            "0: image pairs clustered by their first frame only) or \"auto\" (the largest of "
+            f"pair_steps), got {value!r}"
+        )
+    return int(lag)
+
+
 @dataclass(frozen=True, eq=False)
 class DiscreteSetup:
     """The fiducial motions of a run and the image pairs the method compares.
@@ -236,7 +266,7 @@ def track_pairs(
         rotations=rotations, window=int(cfg["track_window"]),
         max_fb_px=float(cfg["track_fb_px"]), max_corners=int(cfg["max_corners"]),
         quality=float(cfg["corner_quality"]), min_distance=float(cfg["corner_distance"]),
-        max_residual=_track_max_residual(cfg))
+        max_residual=_track_max_residual(cfg), affine=bool(cfg["track_affine"]))
     pairs = [EpipolarPair(c[0], c[1], sp) for c, sp in zip(corr, spans, strict=True)
              if c is not None]
     return pairs, reasons
@@ -280,6 +310,8 @@ def calibrate_motion_discrete(
     setup = discrete_setup(obs, cfg)
     he_cfg, notes, B0, B_odo = setup.he_cfg, setup.notes, setup.B0, setup.B_odo
     frames, steps, spans = setup.frames, setup.steps, setup.spans
+    cov_kind = handeye._check_choice(cfg, "covariance", ("sandwich", "jackknife", "model"))
+    cov_lag = _covariance_lag(cfg, steps)
 
     # Starting extrinsic.
     if initial is not None:
@@ -343,7 +375,8 @@ def calibrate_motion_discrete(
             pairs, B, sol.T_cam0_lrf, focal, planar=planar, sigma_px=float(cfg["sigma_px"]),
             fiducial_sigma=fid_sigma, prior=prior, max_evaluations=0,
             estimate_sigma=bool(cfg["estimate_sigma"]),
-            covariance=handeye._check_choice(cfg, "covariance", ("sandwich", "model")),
+            covariance=cov_kind,
+            covariance_lag=cov_lag,
         )
         sol = cov_sol
     else:
@@ -351,8 +384,8 @@ def calibrate_motion_discrete(
         kw: dict[str, Any] = {
             "planar": planar, "sigma_px": float(cfg["sigma_px"]), "fiducial_sigma": fid_sigma,
             "prior": prior, "estimate_sigma": bool(cfg["estimate_sigma"]), **fid_kw,
-            "covariance": handeye._check_choice(cfg, "covariance", ("sandwich", "model")),
-            "loss": loss, "huber": loss_scale,
+            "covariance": cov_kind,
+            "covariance_lag": cov_lag, "loss": loss, "huber": loss_scale,
         }
         sol, B = joint_discrete(pairs, B0, X0, focal, **kw)
         history = [{"iteration": 1, "mean_epipolar_px_before": before,
@@ -375,6 +408,8 @@ def calibrate_motion_discrete(
         "pair_steps": steps,
         "planar_fiducial_motion": bool(planar),
         "scheme": scheme,
+        "covariance": cov_kind,
+        "covariance_lag": cov_lag,
         "hausdorff_term": scheme == "alternate" and obs.scans != () and planar
         and float(cfg["alpha"]) > 0,
         "mean_epipolar_px_initial": history[0]["mean_epipolar_px_before"],

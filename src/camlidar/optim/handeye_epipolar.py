@@ -56,9 +56,11 @@ from camlidar.optim.scanmatch_hausdorff import _Pair, planar_pose, planar_transf
 __all__ = [
     "EpipolarPair",
     "EpipolarSolution",
+    "cluster_influences",
     "estimate_extrinsic_epipolar",
     "iterate_discrete",
     "joint_discrete",
+    "lag_window_meat",
     "mean_epipolar_distance",
     "refine_fiducial_motion",
     "symmetric_epipolar",
@@ -507,6 +509,122 @@ def _cauchy_cost(r: Array, k: float) -> float:
 _LOSSES = {"huber": (_huber_cost, _huber_weights), "cauchy": (_cauchy_cost, _cauchy_weights)}
 
 
+def lag_window_meat(firsts: Sequence[int], V: Array, lag: int) -> Array:
+    """(n, n) lag-window sum of time-ordered cluster scores (Newey–West, Bartlett weights).
+
+    ``S = sum_g sum_h w(|f_g - f_h|) v_g v_h^T`` with ``w(l) = 1 - l / (lag + 1)`` for
+    ``l <= lag`` and 0 beyond: clusters whose first frames are up to ``lag`` steps apart are
+    taken as correlated, nearer ones more. ``lag = 0`` is the plain cluster sum
+    ``sum_g v_g v_g^T``. Computed as ``sum_t u_t u_t^T / (lag + 1)`` over the windowed sums
+    ``u_t = sum_{k=0..lag} v(t - k)`` (a cluster absent at a step counts as zero), which is
+    positive semi-definite by construction and equals the weighted sum above.
+
+    Args:
+        firsts: (G,) first step of each cluster (distinct, non-negative).
+        V: (G, n) the clusters' score vectors.
+        lag: the window, in steps (>= 0).
+    """
+    f = np.asarray(firsts, dtype=np.int64)
+    V = np.asarray(V, dtype=np.float64).reshape(f.size, -1)
+    if lag == 0 or f.size == 0:
+        return np.asarray(V.T @ V, dtype=np.float64)
+    lo = int(f.min())
+    Z = np.zeros((int(f.max()) - lo + 1 + 2 * lag, V.shape[1]))
+    Z[f - lo + lag] = V
+    # Windowed sums over lag + 1 consecutive steps, every window that holds a cluster.
+    c = np.vstack([np.zeros((1, V.shape[1])), np.cumsum(Z, axis=0)])
+    U = c[lag + 1:] - c[:-(lag + 1)]
+    return np.asarray(U.T @ U / (lag + 1), dtype=np.float64)
+
+
+def cluster_influences(
+    H: Array, clusters: dict[int, tuple[Array, Array, Array]], kx: int
+) -> tuple[list[int], Array]:
+    """Each cluster's leave-one-out influence on the first ``kx`` parameters.
+
+    ``d_g = (H - H_g)^-1 v_g``: the Newton step from the full solution to the one without
+    cluster ``g`` (its score ``v_g`` and information ``H_g``). At the solution the fit has
+    already absorbed part of every cluster's error, so its score ``v_g`` understates it
+    (the leverage of the cluster's own parameters); the leave-one-out step puts that share
+    back (the "CR3" or jackknife form of the cluster-robust covariance). Computed by the
+    Woodbury identity on ``K = H^-1`` over the cluster's indices ``I`` only:
+    ``(H - E A E^T)^-1 = K + K E A (I - E^T K E A)^-1 E^T K``.
+
+    Args:
+        H: (n, n) information at the solution (positive definite).
+        clusters: first step -> ``(indices I (m,), score v_I (m,), information A (m, m))``.
+        kx: how many leading parameters to return.
+
+    Returns:
+        ``(first steps in increasing order, D (G, kx) the influences)``.
+    """
+    K = np.linalg.inv(H)
+    firsts = sorted(clusters)
+    D = np.zeros((len(firsts), kx))
+    for row, f in enumerate(firsts):
+        idx, v, A = clusters[f]
+        K_II = K[np.ix_(idx, idx)]
+        y = np.linalg.solve(np.eye(idx.size) - K_II @ A, K_II @ v)
+        D[row] = K[:kx, idx] @ (v + A @ y)
+    return firsts, D
+
+
+def _floored_information(C_model: Array, C_sand: Array, Bc: Array) -> Array:
+    """(6, 6) scaled information from ``C_sand`` (kx, kx) floored at ``C_model``.
+
+    Never more confident than the model: with few clusters the sandwich is itself noisy and
+    can fall below it in some directions, which independent errors never justify. Take the
+    larger of the two along each generalised eigen-direction.
+    """
+    Lc = np.linalg.cholesky(0.5 * (C_model + C_model.T))
+    Li = np.linalg.inv(Lc)
+    mu, W = np.linalg.eigh(Li @ C_sand @ Li.T)
+    C = Lc @ W @ np.diag(np.maximum(mu, 1.0)) @ W.T @ Lc.T
+    return np.asarray(Bc @ np.linalg.inv(C) @ Bc.T, dtype=np.float64)
+
+
+def _sandwich_information(
+    H: Array, S_model: Array, clusters: dict[int, tuple[Array, Array, Array]], kx: int,
+    Bc: Array, lag: int, kind: str = "sandwich",
+) -> Array:
+    """(6, 6) scaled information of ``X`` whose inverse is the cluster-robust covariance,
+    floored at ``H^-1``.
+
+    ``kind="sandwich"``: ``H^-1 S H^-1`` with ``S = S_model + G / (G - 1) x`` the
+    lag-window sum of the clusters' scores (``lag_window_meat``). ``kind="jackknife"``:
+    ``H^-1 S_model H^-1`` plus the lag-window sum of the clusters' leave-one-out influences
+    (``cluster_influences``).
+
+    Args:
+        H: (n, n) information over (``X``'s observable coordinates ``z``, the fiducial
+            coordinates).
+        S_model: (n, n) the terms taken as modelled (fiducial measurements, priors).
+        clusters: first step -> ``(indices (m,), summed score (m,), summed information
+            (m, m))`` of the image pairs starting there.
+        kx: number of ``X`` coordinates (the first ``kx`` of ``H``).
+        Bc: (6, kx) basis of the observable directions of ``X`` (scaled).
+        lag: the lag window over the first steps (``lag_window_meat``).
+        kind: ``"sandwich"`` or ``"jackknife"``.
+    """
+    H_inv = np.asarray(np.linalg.inv(H), dtype=np.float64)
+    C_model = H_inv[:kx, :kx]
+    G = len(clusters)
+    if kind == "jackknife":
+        firsts, D = cluster_influences(H, clusters, kx)
+        C_sand = (H_inv @ S_model @ H_inv)[:kx, :kx] + lag_window_meat(firsts, D, lag)
+        return _floored_information(C_model, C_sand, Bc)
+    firsts = sorted(clusters)
+    V = np.zeros((G, H.shape[0]))
+    for row, f in enumerate(firsts):
+        idx, v, _ = clusters[f]
+        V[row, idx] = v
+    # G / (G - 1): the usual small-sample correction of the cluster sums (they are taken
+    # about the fitted, not the true, parameters).
+    S = S_model + lag_window_meat(firsts, V, lag) * (G / max(G - 1, 1))
+    C_sand = (H_inv @ S @ H_inv)[:kx, :kx]
+    return _floored_information(C_model, C_sand, Bc)
+
+
 def joint_discrete(
     pairs: Sequence[EpipolarPair],
     B_meas: Array,
@@ -526,6 +644,7 @@ def joint_discrete(
     fiducial_sigma_iterations: int = 8,
     fiducial_sigma_prior_dof: float = 0.0,
     covariance: str = "sandwich",
+    covariance_lag: int = 0,
     unobservable_sigma: float = 100.0,
     weak_sigma: float = 10.0,
     max_evaluations: int = 100,
@@ -607,23 +726,39 @@ def joint_discrete(
         fiducial_sigma_prior_dof: how many residuals' worth of weight the given
             ``fiducial_sigma`` keeps in the estimate.
         covariance: ``"sandwich"`` (cluster-robust: image pairs grouped by their first
-            frame, see ``sandwich_information`` below) or ``"model"`` (the inverse of the
-            information, every correspondence independent).
+            frame, see ``sandwich_information`` below), ``"jackknife"`` (the same clusters,
+            each counted by its leave-one-out influence on ``X``, ``cluster_influences``:
+            the fit absorbs part of every cluster's error into its own fiducial steps, which
+            the plain sandwich then misses) or ``"model"`` (the inverse of the information,
+            every correspondence independent).
+        covariance_lag: lag window of the cluster-robust covariance, in steps: clusters
+            whose first frames are up to this many steps apart are taken as correlated
+            (Bartlett weights, ``lag_window_meat``), for track errors shared by pairs with
+            neighbouring first frames (a corner tracked in overlapping pairs). 0 (default):
+            clusters independent, as before.
 
     Returns:
         the solution for ``X`` and the refined fiducial motions (M, 4, 4).
 
     Raises:
         DegenerateConfigurationError: a rotation direction of ``X`` is unobservable.
-        InputFormatError: a pair's span lies outside the motions, or an unknown
-            ``covariance`` or ``loss``.
+        InputFormatError: a pair's span lies outside the motions, an unknown
+            ``covariance`` or ``loss``, or a ``covariance_lag`` that is not a whole number
+            >= 0.
     """
-    if covariance not in ("sandwich", "model"):
+    if covariance not in ("sandwich", "jackknife", "model"):
         raise InputFormatError(
-            f"covariance: 'sandwich' or 'model', got {covariance!r}"
+            f"covariance: 'sandwich', 'jackknife' or 'model', got {covariance!r}"
         )
     if loss not in _LOSSES:
         raise InputFormatError(f"loss: one of {sorted(_LOSSES)}, got {loss!r}")
+    if isinstance(covariance_lag, bool) or not isinstance(covariance_lag, (int, np.integer)) \
+            or covariance_lag < 0:
+        raise InputFormatError(
+            "covariance_lag: a whole number of frames >= 0 (0: pairs clustered by their first "
+            f"frame only), got {covariance_lag!r}"
+        )
+    covariance_lag = int(covariance_lag)
     loss_cost, loss_weights = _LOSSES[loss]
     prior = prior or HandEyePrior()
     Bm = np.asarray(B_meas, dtype=np.float64).reshape(-1, 4, 4)
@@ -766,11 +901,14 @@ def joint_discrete(
         between pairs sharing a reference frame (aliasing, the same patches); the model
         information counts every correspondence as independent and is then over-confident
         wherever the images, not the fiducial motions, decide. Computed on the observable
-        coordinates ``Bc`` (unobservable directions get no information).
+        coordinates ``Bc`` (unobservable directions get no information). With
+        ``covariance_lag`` > 0 neighbouring first frames' clusters enter together (a lag
+        window); with ``covariance="jackknife"`` each cluster by its leave-one-out
+        influence (``_sandwich_information``).
         """
         scores: list[tuple[int, Array, Array]] = []
-        H, _ = normal_equations(X, Bc, b, sig, huber, scores)
-        n = H.shape[0]
+        stats: list[tuple[Array, Array, Array, Array]] = []
+        H, _ = normal_equations(X, Bc, b, sig, huber, scores, stats)
         H_img = H.copy()
         H_img[kx:, kx:] -= np.eye(M * nb)  # the fiducial measurements' share
         S = H - H_img  # modelled terms: fiducial measurements (and X priors below)
@@ -781,28 +919,19 @@ def joint_discrete(
                             - prior_res(se3.se3_exp(-h * SBc[:, k]) @ X)) / (2 * h)
                            for k in range(kx)], axis=1)
             S[:kx, :kx] += Jp.T @ Jp
-        clusters: dict[int, Array] = {}
-        for first, idx, gp in scores:
-            v = clusters.setdefault(first, np.zeros(n))
-            v[idx] += gp
-        G = len(clusters)
-        S_img = np.zeros((n, n))
-        for v in clusters.values():
-            S_img += np.outer(v, v)
-        # G / (G - 1): the usual small-sample correction of the cluster sums (they are taken
-        # about the fitted, not the true, parameters).
-        S += S_img * (G / max(G - 1, 1))
-        H_inv = np.linalg.inv(H)
-        C_model = H_inv[:kx, :kx]
-        C_sand = (H_inv @ S @ H_inv)[:kx, :kx]
-        # Never more confident than the model: with few clusters the sandwich is itself
-        # noisy and can fall below it in some directions, which independent errors never
-        # justify. Take the larger of the two along each generalised eigen-direction.
-        Lc = np.linalg.cholesky(0.5 * (C_model + C_model.T))
-        Li = np.linalg.inv(Lc)
-        mu, V = np.linalg.eigh(Li @ C_sand @ Li.T)
-        C = Lc @ V @ np.diag(np.maximum(mu, 1.0)) @ V.T @ Lc.T
-        return np.asarray(Bc @ np.linalg.inv(C) @ Bc.T, dtype=np.float64)
+        # Per first step: the union of its pairs' parameter indices, summed score and
+        # information over them.
+        union: dict[int, Array] = {}
+        for first, idx, _ in scores:
+            union[first] = np.union1d(union.get(first, idx), idx)
+        clusters = {f: (u, np.zeros(u.size), np.zeros((u.size, u.size)))
+                    for f, u in union.items()}
+        for (first, idx, gp), (_, JtJ, _, _) in zip(scores, stats, strict=True):
+            u, v_f, A_f = clusters[first]
+            loc = np.searchsorted(u, idx)
+            v_f[loc] += gp
+            A_f[np.ix_(loc, loc)] += JtJ
+        return _sandwich_information(H, S, clusters, kx, Bc, covariance_lag, covariance)
 
     def beta_of(b: Array) -> Array:
         return np.array([se3.so3_log(motion(j, b[j])[:3, :3]) for j in range(M)]).reshape(-1, 3)
@@ -958,7 +1087,7 @@ def joint_discrete(
     info = x_information(X, b, sig, huber)
     N, eig_null = _null_directions(info, X, beta_of(b), prior_res, unobservable_sigma, planar)
     info_cov = info
-    if covariance == "sandwich":
+    if covariance in ("sandwich", "jackknife"):
         info_cov = sandwich_information(X, b, sig)
     cov, unobs, weak = _uncertainty(X, N, eig_null, info_cov, lambda: np.zeros(0),
                                     kx + M * nb, weak_sigma, scale=1.0)

@@ -47,6 +47,7 @@ def track_features(
     quality: float = 0.01,
     min_distance: float = 7.0,
     max_residual: float | None = None,
+    affine: bool = False,
 ) -> tuple[Array, Array]:
     """Corners of ``g0`` tracked into ``g1``: (N, 2) and (N, 2) pixels, checked both ways.
 
@@ -68,6 +69,12 @@ def track_features(
             absolute grey difference per pixel of the final patch) exceeds ``k`` times the
             median residual of the kept tracks of this pair. A patch that straddles a depth
             edge holds two surfaces that move differently, so no single shift matches it.
+        affine: refine every kept track by Lucas–Kanade with an affine warp of the patch
+            (:func:`_refine_affine`, same window). Between views a surface patch is not
+            only shifted but sheared and scaled by the parallax (a slanted floor most), and
+            a translational patch then settles where the texture's gradients balance, not
+            on the corner: an error that pairs with the same first image and similar
+            motion share. Tracks whose affine fit fails are dropped.
     """
     import cv2
 
@@ -96,6 +103,9 @@ def track_features(
             ok &= res <= float(max_residual) * float(np.median(res[ok]))
     uv0 = p0.reshape(-1, 2)[ok].astype(np.float64)
     uv1 = p1.reshape(-1, 2)[ok].astype(np.float64)
+    if affine and uv0.shape[0]:
+        uv1, good = _refine_affine(g0, g1w, uv0, uv1, int(window))
+        uv0, uv1 = uv0[good], uv1[good]
     if H_1_0 is not None:
         q = np.column_stack([uv1, np.ones(uv1.shape[0])]) @ np.asarray(H_1_0, float).T
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -106,6 +116,79 @@ def track_features(
                   & (uv1[:, 0] <= w - 1) & (uv1[:, 1] <= h - 1))
         uv0, uv1 = uv0[inside], uv1[inside]
     return uv0, uv1
+
+
+def _refine_affine(
+    g0: NDArray[np.uint8], g1: NDArray[np.uint8], uv0: Array, uv1: Array, window: int,
+    iterations: int = 15, max_shift_px: float = 1.0,
+) -> tuple[Array, NDArray[np.bool_]]:
+    """Tracks ``uv0`` (N, 2) of ``g0`` refined in ``g1`` under an affine patch warp.
+
+    Gauss–Newton on ``sum_u (g1(uv1 + A u) - g0(uv0 + u))^2`` over the ``window`` x
+    ``window`` offsets ``u`` about each point, in the six parameters of ``uv1`` and ``A``
+    (2, 2; identity to start), all tracks at once (bilinear samples). The template is
+    ``g0`` about the corner, so the refined ``uv1`` is where the corner itself went.
+
+    Returns:
+        ``(uv1, good)``: (N, 2) refined points and (N,) mask of the fits that converged
+        within ``max_shift_px`` of the translational track with a well-conditioned system
+        and a warp within 30 % of the identity.
+    """
+    import cv2
+
+    n = uv0.shape[0]
+    r = (int(window) - 1) / 2.0
+    off = np.arange(-r, r + 1.0)
+    ux, uy = (a.ravel() for a in np.meshgrid(off, off))  # (M,)
+    f0 = g0.astype(np.float32)
+    f1 = g1.astype(np.float32)
+    # Central differences (g[x + 1] - g[x - 1]) / 2, sampled bilinearly like g1 itself.
+    gx = cv2.Sobel(f1, cv2.CV_32F, 1, 0, ksize=1) * 0.5
+    gy = cv2.Sobel(f1, cv2.CV_32F, 0, 1, ksize=1) * 0.5
+
+    def sample(img: NDArray[np.float32], x: Array, y: Array) -> Array:
+        return cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan).astype(np.float64)
+
+    T = sample(f0, uv0[:, :1] + ux, uv0[:, 1:] + uy)  # (N, M)
+    p = uv1.astype(np.float64)
+    A = np.repeat(np.eye(2)[None], n, axis=0)
+    good = np.all(np.isfinite(T), axis=1)
+    active = good.copy()
+    H = np.repeat(np.eye(6)[None], n, axis=0)
+    for _ in range(iterations):
+        i = np.flatnonzero(active)
+        if i.size == 0:
+            break
+        pi, Ai = p[i], A[i]
+        x = pi[:, :1] + Ai[:, 0, :1] * ux + Ai[:, 0, 1:] * uy
+        y = pi[:, 1:] + Ai[:, 1, :1] * ux + Ai[:, 1, 1:] * uy
+        res = sample(f1, x, y) - T[i]
+        sx, sy = sample(gx, x, y), sample(gy, x, y)
+        finite = np.all(np.isfinite(res), axis=1)
+        good[i[~finite]] = False
+        res, sx, sy = (np.where(finite[:, None], v, 0.0) for v in (res, sx, sy))
+        # Parameters: the shift (2), then A row by row (4).
+        J = np.stack([sx, sy, sx * ux, sx * uy, sy * ux, sy * uy], axis=1)  # (n, 6, M)
+        Hi = J @ J.transpose(0, 2, 1)
+        Hi[~finite] = np.eye(6)
+        gi = (J @ res[:, :, None])[:, :, 0]
+        with np.errstate(all="ignore"):
+            d = -np.linalg.solve(Hi + 1e-9 * np.eye(6), gi[:, :, None])[:, :, 0]
+        d[~finite] = 0.0
+        H[i] = Hi
+        p[i] += d[:, :2]
+        A[i] += d[:, 2:].reshape(-1, 2, 2)
+        active[i[np.all(np.abs(d[:, :2]) < 1e-3, axis=1) | ~finite]] = False
+    # Converged (last step below a thousandth of a pixel) and well posed: the Gauss-Newton
+    # matrix far from singular (texture in both directions over the patch).
+    good &= ~active
+    ev = np.linalg.eigvalsh(H)
+    good &= ev[:, 0] > 1e-6 * ev[:, -1]
+    good &= np.all(np.isfinite(p), axis=1)
+    good &= np.linalg.norm(p - uv1, axis=1) <= max_shift_px
+    good &= np.all(np.abs(A - np.eye(2)) < 0.3, axis=(1, 2))
+    return p, good
 
 
 def _normalised_tracks(uv0: Array, uv1: Array, camera: Any) -> tuple[Array, Array]:
@@ -259,6 +342,7 @@ def image_correspondences(
     quality: float = 0.01,
     min_distance: float = 7.0,
     max_residual: float | None = None,
+    affine: bool = False,
 ) -> tuple[list[tuple[Array, Array] | None], list[str]]:
     """Per image pair: RANSAC-inlier correspondences or ``None``.
 
@@ -274,6 +358,7 @@ def image_correspondences(
         max_corners, quality, min_distance: corner selection, see :func:`track_features`.
         max_residual: optional cut on the Lucas–Kanade residual relative to the pair's
             median, see :func:`track_features`.
+        affine: refine the tracks under an affine patch warp, see :func:`track_features`.
 
     Returns:
         one ``(x0, x1)`` of normalised coordinates (or ``None`` when the pair failed) per
@@ -292,7 +377,8 @@ def image_correspondences(
         H = None if rotations is None else K @ np.asarray(rotations[i], float).T @ K_inv
         uv0, uv1 = track_features(grey[a], grey[b], H, window=window, max_fb_px=max_fb_px,
                                   max_corners=max_corners, quality=quality,
-                                  min_distance=min_distance, max_residual=max_residual)
+                                  min_distance=min_distance, max_residual=max_residual,
+                                  affine=affine)
         try:
             out.append(normalised_inliers(uv0, uv1, camera, threshold_px))
         except InsufficientDataError as exc:
