@@ -124,6 +124,7 @@ VARIANTS: list[tuple[str, str, dict[str, Any]]] = [
     ("nid init_uncertainty 20/10", "nid", {"init_uncertainty": [20.0, 10.0]}),
     ("mi init_uncertainty 10/5", "mi", {"init_uncertainty": [10.0, 5.0]}),
     ("nid init_uncertainty 10/5", "nid", {"init_uncertainty": [10.0, 5.0]}),
+    ("chi2 init_uncertainty 20/10", "chi2", {"init_uncertainty": [20.0, 10.0]}),
 ]
 
 
