@@ -275,28 +275,39 @@ def _scenario_cameras(seed: int, steps: int) -> tuple[Any, np.ndarray]:
     return scene, T_wc
 
 
+def _exact_partners(p: Any, frames: list[int], scene: Any,
+                    T_wc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A pair's exact partners of its first-image points: the surface point each one sees
+    (ray cast), projected into the second camera (true relative pose). Returns ``(seen
+    (N,) mask over p.x0 of the points visible in both, x1 (K, 2) their exact normalised
+    partners)``; points hidden in the second camera are dropped."""
+    from camlidar.sim.raycast import raycast
+
+    Ta, Tb = T_wc[frames[p.span[0]]], T_wc[frames[p.span[1]]]
+    rays = np.column_stack([p.x0, np.ones(len(p.x0))])
+    d_w = se3.transform_points(se3.make_transform(Ta[:3, :3], np.zeros(3)), rays)
+    hit = raycast(scene, Ta[:3, 3], d_w)
+    P_w = np.asarray(hit.point)[hit.hit]
+    back = P_w - Tb[:3, 3]
+    seen = raycast(scene, Tb[:3, 3], back)
+    P_b = se3.transform_points(se3.inverse(Tb), P_w)
+    ok = (seen.hit & (np.abs(seen.range - np.linalg.norm(back, axis=1)) < 1e-3)
+          & (P_b[:, 2] > 0.05))
+    mask = np.zeros(len(p.x0), dtype=bool)
+    mask[np.flatnonzero(hit.hit)[ok]] = True
+    return mask, P_b[ok, :2] / P_b[ok, 2:3]
+
+
 def _exact_pairs(pairs: list[Any], frames: list[int], scene: Any, T_wc: np.ndarray,
                  noise_px: float, focal: float, rng: np.random.Generator) -> list[Any]:
-    """Each pair's first-image points with their exact partners: the surface point each one
-    sees (ray cast), projected into the second camera (true relative pose; points hidden
-    there dropped), then iid Gaussian noise of ``noise_px`` on every coordinate of both."""
+    """Each pair's first-image points with their exact partners (``_exact_partners``),
+    then iid Gaussian noise of ``noise_px`` on every coordinate of both."""
     from camlidar.optim.handeye_epipolar import EpipolarPair
-    from camlidar.sim.raycast import raycast
 
     out = []
     for p in pairs:
-        Ta, Tb = T_wc[frames[p.span[0]]], T_wc[frames[p.span[1]]]
-        rays = np.column_stack([p.x0, np.ones(len(p.x0))])
-        d_w = se3.transform_points(se3.make_transform(Ta[:3, :3], np.zeros(3)), rays)
-        hit = raycast(scene, Ta[:3, 3], d_w)
-        P_w = np.asarray(hit.point)[hit.hit]
-        back = P_w - Tb[:3, 3]
-        seen = raycast(scene, Tb[:3, 3], back)
-        P_b = se3.transform_points(se3.inverse(Tb), P_w)
-        ok = (seen.hit & (np.abs(seen.range - np.linalg.norm(back, axis=1)) < 1e-3)
-              & (P_b[:, 2] > 0.05))
-        x0 = p.x0[hit.hit][ok]
-        x1 = P_b[ok, :2] / P_b[ok, 2:3]
+        mask, x1 = _exact_partners(p, frames, scene, T_wc)
+        x0 = p.x0[mask]
         s = noise_px / focal
         out.append(EpipolarPair(x0 + rng.normal(0.0, s, x0.shape),
                                 x1 + rng.normal(0.0, s, x1.shape), p.span))
@@ -310,24 +321,13 @@ def _track_error_stats(pairs: list[Any], frames: list[int], scene: Any, T_wc: np
     sees, as the median over the pairs of its robust sigma (1.4826 x MAD, px) for pairs 1, 2,
     3 frames apart; and the correlation of one corner's 2D error (below 2 px) between the
     pairs (a, a + 1) and (a, a + 2), which share the first image and its corners."""
-    from camlidar.sim.raycast import raycast
-
     by_gap: dict[int, list[float]] = {}
     errs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
     for p in pairs:
         a, b = frames[p.span[0]], frames[p.span[1]]
-        Ta, Tb = T_wc[a], T_wc[b]
-        rays = np.column_stack([p.x0, np.ones(len(p.x0))])
-        hit = raycast(scene, Ta[:3, 3],
-                      se3.transform_points(se3.make_transform(Ta[:3, :3], np.zeros(3)), rays))
-        P_w = np.where(hit.hit[:, None], hit.point, 0.0)
-        back = P_w - Tb[:3, 3]
-        seen = raycast(scene, Tb[:3, 3], back)
-        P_b = se3.transform_points(se3.inverse(Tb), P_w)
-        ok = (hit.hit & seen.hit & (np.abs(seen.range - np.linalg.norm(back, axis=1)) < 1e-3)
-              & (P_b[:, 2] > 0.05))
-        x0, e = p.x0[ok], (p.x1[ok] - P_b[ok, :2] / P_b[ok, 2:3]) * focal
-        T_ba = se3.inverse(Tb) @ Ta
+        ok, x1_exact = _exact_partners(p, frames, scene, T_wc)
+        x0, e = p.x0[ok], (p.x1[ok] - x1_exact) * focal
+        T_ba = se3.inverse(T_wc[b]) @ T_wc[a]
         line = np.column_stack([x0, np.ones(len(x0))]) @ (se3.hat(T_ba[:3, 3])
                                                            @ T_ba[:3, :3]).T
         e_perp = np.sum(e * line[:, :2], axis=1) / np.linalg.norm(line[:, :2], axis=1)
