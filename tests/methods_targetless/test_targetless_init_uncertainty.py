@@ -113,10 +113,10 @@ def test_rotation_grid_starts_take_the_best_separate_hills() -> None:
     scores = np.maximum(-np.linalg.norm(grid - peak_a, axis=1),
                         -np.linalg.norm(grid - peak_b, axis=1) - 5.0)
     scores[np.all(grid == np.r_[0, 0, 0, 90.0, 90.0, 90.0], axis=1)] = -np.inf
-    starts = _spread_starts(grid, scores, step, count=2)
+    starts = _spread_starts(grid, scores, count=2)
     assert len(starts) == 2
     assert np.allclose(starts[0], peak_a) and np.allclose(starts[1], peak_b)
-    more = _spread_starts(grid, scores, step, count=400)
+    more = _spread_starts(grid, scores, count=400)
     taken = np.array(more)
     gaps = np.abs(taken[:, None, 3:] - taken[None, :, 3:]).max(axis=2) + np.eye(len(more)) * 1e9
     assert gaps.min() > step  # no two starts are grid neighbours

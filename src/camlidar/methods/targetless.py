@@ -391,16 +391,18 @@ def _rotation_grid(unc: tuple[float, float] | None, per_side: int = 3) -> F64:
     return np.column_stack([np.zeros((g.shape[0], 3)), g])
 
 
-def _spread_starts(grid: F64, scores: F64, step: float, count: int = 6) -> list[F64]:
+def _spread_starts(grid: F64, scores: F64, count: int = 6) -> list[F64]:
     """The ``count`` best-scoring grid rotations (``_rotation_grid``), at most one per
-    neighbourhood: a point within one grid ``step`` (every axis) of a better one already
-    taken is skipped, so the starts go to separate hills, not the flanks of one.
+    neighbourhood: a point within one grid step (every axis; the grid's own spacing) of a
+    better one already taken is skipped, so the starts go to separate hills, not the flanks
+    of one.
 
     The axis turns (``_global_spread``) miss a guess turned about a combined axis: on the
     simulated garage, 8 deg (4.6 deg about each axis) left them 2-6 deg off, while a grid
     point near the truth scores above the rest at the coarsest level and starts inside the
     basin.
     """
+    step = float(np.min(np.diff(np.unique(grid[:, 3:]))))
     order = [i for i in np.argsort(-scores, kind="stable") if np.isfinite(scores[i])]
     taken: list[int] = []
     for i in order:
@@ -603,9 +605,8 @@ def calibrate_scan_image(
         first_own = ([float(b) for b in config["blur_levels_px"]] or [0.0])[0]
         grid_scores = chart0.evaluate(cost_at(first_own, T_start, coarse=True), grid)
         evals += grid.shape[0]
-        step = float(grid[:, 3:].max()) / 3.0
         spread = [chart0.transform(g) for g in _global_spread(unc)
-                  + _spread_starts(grid, grid_scores, step, count=3)]
+                  + _spread_starts(grid, grid_scores, count=3)]
     best: tuple[float, F64] | None = None
     candidates: list[dict[str, Any]] = []
     own: tuple[str, Mapping[str, Any]] = (statistic, config)
