@@ -90,3 +90,44 @@ def test_help_does_not_import_heavy_modules(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, cwd=tmp_path)
     assert out.stdout.strip() == ""
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["export", "r.yaml", "--format", "urdf2"], "invalid choice: 'urdf2'"),
+        (["calibrate", "mi"], "required"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+    ],
+)
+def test_usage_mistakes_are_one_line_and_exit_1(argv: list[str], words: str,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    # argparse's own exit is 2 with the usage block; the CLI's contract is one line and 1.
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 1
+    err = capsys.readouterr().err.strip()
+    assert words in err and "--help" in err
+    assert len(err.splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["calibrate", "overlay", "report", "export"])
+def test_output_path_is_checked_before_the_work(tmp_path: Path, command: str,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    # The data does not exist: the error about -o shows that it is checked first, before
+    # a calibration could run for minutes and then fail to write.
+    (tmp_path / "out").mkdir()
+    missing = str(tmp_path / "missing")
+    argv = {
+        "calibrate": ["calibrate", "mi", missing, "-o", str(tmp_path / "out")],
+        "overlay": ["overlay", missing, missing, "-o", str(tmp_path / "out")],
+        "report": ["report", missing, missing, "-o", str(tmp_path / "out")],
+        "export": ["export", missing, "--format", "json", "-o", str(tmp_path / "out")],
+    }[command]
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip()
+    assert "is a folder; give a file name" in err and len(err.splitlines()) == 1
+    assert main([*argv[:-1], str(tmp_path / "no-such-folder" / "r.yaml")]) == 1
+    assert "output folder" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert not any((tmp_path / "out").iterdir())

@@ -25,11 +25,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from camlidar.cli.options import data_options, parse_key_values, read_config_file
     from camlidar.errors import InputFormatError
+    from camlidar.io.atomic import check_output_path
     from camlidar.io.calibration_file import load_result, save_result
     from camlidar.io.dataset import load_dataset
     from camlidar.methods.registry import get_method, resolve_config
 
     method = get_method(args.method)
+    check_output_path(args.output)  # a mistyped -o fails now, not after the calibration
     given = {**read_config_file(args.config), **parse_key_values(args.options)}
     if args.executor:
         given["executor"] = args.executor

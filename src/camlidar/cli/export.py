@@ -19,9 +19,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from camlidar.io.atomic import check_output_path
     from camlidar.io.calibration_file import load_result
     from camlidar.io.export import export_text, write_export
 
+    if args.output:
+        check_output_path(args.output)
     text = export_text(load_result(args.result), args.format, args.parent, args.child)
     if args.output:
         write_export(text, args.output)

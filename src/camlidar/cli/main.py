@@ -6,6 +6,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 # name -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -20,11 +21,22 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's contract for usage mistakes: one line, exit code 1.
+
+    argparse itself prints the whole usage block and exits with 2; a script that checks
+    for 1 (every other user mistake) would take a mistyped flag for a crash.
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(1, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The top-level parser; only the chosen subcommand's module is imported."""
     from camlidar import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="camlidar",
         description="Extrinsic calibration between cameras and laser range sensors.",
     )

@@ -19,10 +19,12 @@ def run(args: argparse.Namespace) -> int:
     from camlidar.cli.options import data_options, method_kind
     from camlidar.errors import InputFormatError
     from camlidar.eval.overlay import draw_overlay, views_for
+    from camlidar.io.atomic import check_output_path
     from camlidar.io.calibration_file import load_result
     from camlidar.io.dataset import load_dataset
     from camlidar.io.image_file import write_png
 
+    check_output_path(args.output)
     result = load_result(args.result)
     ds = load_dataset(args.data, data_options(args, method_kind(result.method)))
     views = views_for(ds.observations, result)

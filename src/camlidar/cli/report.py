@@ -47,12 +47,13 @@ def run(args: argparse.Namespace) -> int:
     from camlidar.cli.options import data_options, method_kind
     from camlidar.errors import InputFormatError
     from camlidar.eval.report import render_report
-    from camlidar.io.atomic import write_text_atomic
+    from camlidar.io.atomic import check_output_path, write_text_atomic
     from camlidar.io.calibration_file import load_result
     from camlidar.io.dataset import load_dataset
 
     if args.views < 0:
         raise InputFormatError(f"--views {args.views}: must be 0 or more")
+    check_output_path(args.output)
     result = load_result(args.result)
     initial = load_result(args.init) if args.init else None
     ds = load_dataset(args.data, data_options(args, method_kind(result.method)))

@@ -10,7 +10,24 @@ from typing import IO, Any
 
 from camlidar.errors import InputFormatError
 
-__all__ = ["write_atomic", "write_text_atomic"]
+__all__ = ["check_output_path", "write_atomic", "write_text_atomic"]
+
+
+def check_output_path(path: str | Path) -> Path:
+    """``path`` as a file that can be written: its folder exists and it is not a folder.
+
+    Commands call it before their work, so that a mistyped ``-o`` fails at once instead of
+    after a long calibration; raises InputFormatError naming the problem.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputFormatError(f"output folder {folder} does not exist")
+    if path.is_dir():
+        raise InputFormatError(
+            f"output {path} is a folder; give a file name, e.g. {path / 'result.yaml'}"
+        )
+    return path
 
 
 def write_atomic(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
@@ -18,10 +35,8 @@ def write_atomic(path: str | Path, write: Callable[[IO[bytes]], Any]) -> Path:
 
     Nothing is left at ``path`` if ``write`` raises: readers never see a half-written file.
     """
-    path = Path(path)
+    path = check_output_path(path)
     folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputFormatError(f"output folder {folder} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
