@@ -10,11 +10,13 @@
     python benches/targetless.py [--quick] [--trials N] [--sim-trials N] [--skip-sim]
         [--skip-real] [--sets 0,1] [--variants 0,3] [--scans 5,10] [--stats mi,nid] [--verbose]
         [--streets 10] [--pool-scans 40] [--image-scale 1] [--perturb-cm 10 --perturb-deg 5]
+        [--shuffle]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -156,6 +158,22 @@ def reference_peak(obs: Any, stat: str, cfg: dict[str, Any]) -> tuple[Any, float
     return cost, compass_search(cost, chart, start_step=2.0, min_step=0.5).value
 
 
+def shuffled_clouds(obs: Any, seed: int = 0) -> Any:
+    """``obs`` with each cloud's points in a seeded random order and no ring indices: a
+    cloud that is not a spinning sweep in firing order (as after voxel filtering, merging
+    or sorting). Coordinates, reflectivity and times move together."""
+    rng = np.random.default_rng(seed)
+    frames = []
+    for fr in obs.frames:
+        cl = fr.cloud
+        p = rng.permutation(len(cl))
+        frames.append(dataclasses.replace(fr, cloud=dataclasses.replace(
+            cl, xyz=cl.xyz[p], ring=None,
+            intensity=None if cl.intensity is None else cl.intensity[p],
+            time=None if cl.time is None else cl.time[p])))
+    return dataclasses.replace(obs, frames=tuple(frames))
+
+
 def real_study(
     trials: int,
     quick: bool,
@@ -163,8 +181,10 @@ def real_study(
     variant_ids: list[int] | None = None,
     verbose: bool = False,
     perturb: tuple[float, float] = (0.1, 5.0),
+    shuffle: bool = False,
 ) -> list[dict[str, Any]]:
-    """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts."""
+    """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts
+    (``shuffle``: on :func:`shuffled_clouds` of each set, the same starts)."""
     dm, ddeg = perturb
     rows = []
     sets = REAL_SETS[:2] if quick else REAL_SETS
@@ -176,6 +196,9 @@ def real_study(
             print(f"skip {label}: {DATA / folder} missing")
             continue
         obs = reader(DATA / folder, opts)
+        if shuffle:
+            obs = shuffled_clouds(obs)
+            label += " shuffled"
         T_ref = obs.nominal
         rng = np.random.default_rng(2024)
         starts = [
@@ -187,6 +210,7 @@ def real_study(
             cfg = {**default_config(stat), **over}
             errs, secs, cpu, fails = [], [], [], 0
             sig = None
+            grid = ""
             ref_cost, ref_peak = reference_peak(obs, stat, cfg)
             above = 0
             for i_t, T0 in enumerate(starts):
@@ -218,6 +242,7 @@ def real_study(
                     )
                 if res.primary.covariance is not None:
                     sig = res.primary.sigma()
+                grid = str(res.diagnostics.get("reflectivity_grid", ""))
             rot = np.array([e[0] for e in errs]) if errs else np.array([np.inf])
             tr = np.array([e[1] for e in errs]) if errs else np.array([np.inf])
             axes = np.array([e[2] for e in errs]) if errs else np.zeros((1, 6))
@@ -240,6 +265,7 @@ def real_study(
                 "mean_s": float(np.mean(secs)) if secs else float("nan"),
                 "mean_cpu_s": float(np.mean(cpu)) if cpu else float("nan"),
                 "reference_peak_score": ref_peak,
+                "reflectivity_grid": grid,
                 # trials off by more than 0.5 deg / 5 cm whose end scores above the peak
                 "off_trials_scored_above_reference_peak": above,
                 "crlb_sigma_mm_deg": None
@@ -252,7 +278,8 @@ def real_study(
                 f"{row['within_0.2deg_3cm']:5.0%} "
                 f"rot {row['median_rot_deg']:.3f} deg  trans {row['median_trans_cm']:.1f} cm  "
                 f"{row['mean_s']:.1f} s ({row['mean_cpu_s']:.1f} CPU s)  "
-                f"off and above ref. peak {above}/{trials}",
+                f"off and above ref. peak {above}/{trials}"
+                + (f"  [{grid.split(':')[0]}]" if shuffle else ""),
                 flush=True,
             )
     return rows
@@ -484,6 +511,8 @@ def main() -> int:
     ap.add_argument("--perturb-deg", type=float, default=5.0,
                     help="(b): and +- this many degrees per axis (default 5)")
     ap.add_argument("--verbose", action="store_true", help="print every real-data trial")
+    ap.add_argument("--shuffle", action="store_true",
+                    help="(b): shuffle each cloud's points (seeded) and drop its ring indices")
     ap.add_argument("--scans", default=None, help="comma-separated scan counts for (a)")
     ap.add_argument("--stats", default="mi,nid,chi2", help="comma-separated statistics for (a)")
     ap.add_argument("--streets", type=int, default=None, help="streets in the pool (a); 10")
@@ -506,7 +535,8 @@ def main() -> int:
             sets = [int(v) for v in args.sets.split(",")] if args.sets else None
             variants = [int(v) for v in args.variants.split(",")] if args.variants else None
             out["real"] = real_study(trials, args.quick, sets, variants, args.verbose,
-                                     (args.perturb_cm / 100.0, args.perturb_deg))
+                                     (args.perturb_cm / 100.0, args.perturb_deg),
+                                     args.shuffle)
             out["perturb_cm_deg"] = [args.perturb_cm, args.perturb_deg]
             if not args.skip_rig_check:
                 out["rig_consistency"] = rig_consistency(2 if args.quick else 5)

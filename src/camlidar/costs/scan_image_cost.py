@@ -24,6 +24,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from camlidar.costs import projection_kernel as pk
+from camlidar.costs.laser_lines import (
+    ANGULAR_GRID,
+    RING_LINES,
+    angular_order,
+    contrast_grid,
+    elevation,
+    sweep_lines,
+)
 from camlidar.costs.reference import (
     edge_sums_numpy,
     fixed_point_samples,
@@ -46,6 +54,7 @@ __all__ = [
     "EdgeCost",
     "HistogramCost",
     "PreparedPairs",
+    "angular_edge_weights",
     "local_contrast",
     "prepare_pairs",
     "range_edge_weights",
@@ -154,21 +163,6 @@ def _pinhole_image(cam: object, grey: F32) -> tuple[F32, F64]:
     return np.ascontiguousarray(grey, dtype=np.float32), K
 
 
-def sweep_lines(xyz: F64) -> NDArray[np.int64]:
-    """(N,) sweep-line index of a cloud stored line after line (KITTI ``.bin`` order).
-
-    A new line starts wherever the azimuth wraps around (jumps by more than 180°).
-    """
-    az = np.degrees(np.arctan2(xyz[:, 1], xyz[:, 0]))
-    line = np.zeros(xyz.shape[0], dtype=np.int64)
-    if xyz.shape[0] > 1:
-        d = np.diff(az)
-        wraps_down = int(np.sum(d < -180.0))
-        wraps_up = int(np.sum(d > 180.0))
-        line[1:] = np.cumsum(d < -180.0) if wraps_down >= wraps_up else np.cumsum(d > 180.0)
-    return line
-
-
 def _line_neighbours(r: F64, az: F64, line: NDArray[np.int64]) -> tuple[F64, F64]:
     """Ranges of the previous and next point of the same line (NaN where there is none)."""
     n = r.size
@@ -229,17 +223,91 @@ def range_edge_weights(
     previous and next points of the same sweep line (``ring`` when given, else the lines of
     the storage order, :func:`sweep_lines`), within 2° of azimuth, and with ``vertical`` the
     nearest-azimuth points of the lines just below and above, so that object tops count too.
+    A cloud without laser lines (:func:`~camlidar.costs.laser_lines.contrast_grid`: not a
+    sweep in firing order, no usable ring) gets :func:`angular_edge_weights` instead.
 
     A jump counts when it is at least ``min_jump`` metres and ``step_ratio`` times the range
     change to the opposite neighbour: a step, not the steady range growth along a surface
     seen at a grazing angle (the ground between rings, a wall along the street).
     """
-    line = np.asarray(ring, dtype=np.int64) if ring is not None else sweep_lines(xyz)
+    structure = contrast_grid(xyz, ring)
+    if structure.kind == ANGULAR_GRID:
+        return angular_edge_weights(xyz, gamma, min_jump, vertical, step_ratio)
+    line = np.asarray(ring, dtype=np.int64) if structure.kind == RING_LINES else sweep_lines(xyz)
     r = np.linalg.norm(xyz, axis=1)
     az = np.arctan2(xyz[:, 1], xyz[:, 0])
     pairs = [_line_neighbours(r, az, line)]
     if vertical:
         pairs.append(_vertical_neighbours(xyz, r, az, line))
+    return _jump_weights(r, pairs, gamma, min_jump, step_ratio)
+
+
+# Nearest angular neighbours searched per point by angular_edge_weights: on a 64-line head
+# (0.17 deg azimuth, 0.4 deg elevation steps) the lines above and below come after about
+# four points of the point's own line.
+_ANGULAR_NEIGHBOURS = 12
+# Farthest neighbour angular_edge_weights takes, as the sweep lines' 2 deg along a line.
+_MAX_NEIGHBOUR_RAD = math.radians(2.0)
+# A side's neighbour lies within atan(1/3) = 18 deg of the row (left, right) or the column
+# (below, above).
+_SECTOR_RATIO = 3.0
+
+
+def angular_edge_weights(
+    xyz: F64,
+    gamma: float = 0.5,
+    min_jump: float = 0.3,
+    vertical: bool = True,
+    step_ratio: float = 3.0,
+) -> F32:
+    """(N,) :func:`range_edge_weights` of a cloud without laser lines, in any order.
+
+    The neighbours come from the directions instead of the lines: of a point's 12 nearest
+    neighbours in direction (a k-d tree over unit vectors) within 2°, the nearest to its
+    left and to its right (more azimuth than elevation between them) and, with
+    ``vertical``, the nearest below and above. Order-free: a permutation of the cloud
+    permutes the weights. On a spinning sweep these are mostly the same neighbours as the
+    lines give, not exactly (a line's next point can sit farther than a point of the next
+    line).
+    """
+    from scipy.spatial import cKDTree
+
+    P = np.asarray(xyz, dtype=np.float64)
+    r = np.linalg.norm(P, axis=1)
+    n = r.size
+    sides = [np.full(n, np.nan) for _ in range(4)]  # left, right, below, above
+    ok = np.flatnonzero(np.all(np.isfinite(P), axis=1) & (r > 0))
+    if ok.size >= 2:
+        u = P[ok] / r[ok, None]
+        k = min(_ANGULAR_NEIGHBOURS + 1, ok.size)
+        dist, nb = cKDTree(u).query(u, k=k)
+        el = elevation(P[ok])
+        az = np.arctan2(P[ok, 1], P[ok, 0])
+        d_az = np.angle(np.exp(1j * (az[nb] - az[:, None]))) * np.cos(el)[:, None]
+        d_el = el[nb] - el[:, None]
+        # chord length of 2 deg; zero distance is the point itself (or a duplicate)
+        near = (dist > 0) & (dist < 2.0 * math.sin(_MAX_NEIGHBOUR_RAD / 2.0))
+        # Within about 18 deg of the row or the column: a neighbour on the diagonal (the
+        # next line, a little along) is neither, as the sweep's lines would not pair them.
+        along = np.abs(d_el) * _SECTOR_RATIO < np.abs(d_az)
+        across = np.abs(d_az) * _SECTOR_RATIO < np.abs(d_el)
+        masks = (near & along & (d_az < 0), near & along & (d_az > 0),
+                 near & across & (d_el < 0), near & across & (d_el > 0))
+        rows = np.arange(ok.size)
+        for side, m in zip(sides, masks, strict=True):
+            first = np.argmax(m, axis=1)  # neighbours come sorted by distance
+            side[ok] = np.where(m[rows, first], r[ok][nb[rows, first]], np.nan)
+    pairs = [(sides[0], sides[1])]
+    if vertical:
+        pairs.append((sides[2], sides[3]))
+    return _jump_weights(r, pairs, gamma, min_jump, step_ratio)
+
+
+def _jump_weights(
+    r: F64, pairs: list[tuple[F64, F64]], gamma: float, min_jump: float, step_ratio: float
+) -> F32:
+    """The weights of :func:`range_edge_weights` from each point's range ``r`` (N,) and the
+    ranges of its opposite neighbours (``pairs`` of (N,) arrays, NaN where none)."""
     jump = np.zeros(r.size)
     with np.errstate(invalid="ignore"):
         for a, b in pairs:
@@ -251,6 +319,22 @@ def range_edge_weights(
     return np.asarray(jump**gamma, dtype=np.float32)
 
 
+def _near_view(
+    K: F64, width: int, height: int, T_cam_lidar: F64, xyz: F64, tan_margin: float
+) -> NDArray[np.bool_]:
+    """(N,) points in front of a pinhole camera (``K``, image size) within ``tan_margin``
+    (tangent of the margin angle) of its image."""
+    Pc = se3.transform_points(T_cam_lidar, xyz)
+    z = Pc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xn = Pc[:, 0] / z
+        yn = Pc[:, 1] / z
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    lo_x, hi_x = (0 - cx) / fx - tan_margin, (width - cx) / fx + tan_margin
+    lo_y, hi_y = (0 - cy) / fy - tan_margin, (height - cy) / fy + tan_margin
+    return np.asarray((z > 0.2) & (xn > lo_x) & (xn < hi_x) & (yn > lo_y) & (yn < hi_y))
+
+
 def prepare_pairs(
     obs: ScanImageObservations,
     T_rig_lidar_ref: F64,
@@ -259,6 +343,10 @@ def prepare_pairs(
     vertical_edges: bool = True,
 ) -> PreparedPairs:
     """Flatten every (frame, camera) pair, keeping points near that camera's view.
+
+    A cloud without laser lines (:func:`~camlidar.costs.laser_lines.contrast_grid`) is
+    taken in :func:`~camlidar.costs.laser_lines.angular_order` and weighted by
+    :func:`angular_edge_weights`; ``source`` still indexes the clouds as stored.
 
     Args:
         obs: the observations.
@@ -273,24 +361,36 @@ def prepare_pairs(
     for fr in obs.frames:
         xyz = fr.cloud.xyz
         inten = fr.cloud.intensity
-        wts = range_edge_weights(xyz, fr.cloud.ring, vertical=vertical_edges)
+        # A cloud without laser lines is put in scan-like order first: the result then does
+        # not depend on how its points were stored, and the kernels keep their cache hits.
+        # Its edge weights need no lines, so only the points near a camera get them.
+        unordered = contrast_grid(xyz, fr.cloud.ring).kind == ANGULAR_GRID
+        perm = angular_order(xyz) if unordered else None
+        if perm is not None:
+            xyz = xyz[perm]
+            inten = None if inten is None else inten[perm]
         rng = np.linalg.norm(xyz, axis=1)
-        for c, (cam, img) in enumerate(zip(obs.cameras, fr.images, strict=False)):
-            grey, K = _pinhole_image(cam, img.grey())
-            Pc = se3.transform_points(obs.T_cam_rig[c] @ T_ref, xyz)
-            z = Pc[:, 2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                xn = Pc[:, 0] / z
-                yn = Pc[:, 1] / z
+        views = [_pinhole_image(cam, img.grey())
+                 for cam, img in zip(obs.cameras, fr.images, strict=False)]
+        keeps = [
+            _near_view(K, cam.width, cam.height, obs.T_cam_rig[c] @ T_ref, xyz, tan_m)
+            & (rng > min_range)
+            for c, (cam, (_, K)) in enumerate(zip(obs.cameras, views, strict=False))
+        ]
+        if perm is None:
+            wts = range_edge_weights(xyz, fr.cloud.ring, vertical=vertical_edges)
+        else:
+            near = np.logical_or.reduce(keeps)
+            wts = np.zeros(xyz.shape[0], dtype=np.float32)
+            wts[near] = angular_edge_weights(xyz[near], vertical=vertical_edges)
+        for c, (cam, (grey, K)) in enumerate(zip(obs.cameras, views, strict=False)):
+            keep = keeps[c]
             fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-            lo_x, hi_x = (0 - cx) / fx - tan_m, (cam.width - cx) / fx + tan_m
-            lo_y, hi_y = (0 - cy) / fy - tan_m, (cam.height - cy) / fy + tan_m
-            keep = (z > 0.2) & (xn > lo_x) & (xn < hi_x) & (yn > lo_y) & (yn < hi_y)
-            keep &= rng > min_range
             Ps.append(xyz[keep].astype(np.float32))
             Is.append(inten[keep] if inten is not None else np.full(int(keep.sum()), np.nan))
             Ws.append(wts[keep])
-            srcs.append(base + np.flatnonzero(keep))
+            kept = np.flatnonzero(keep)
+            srcs.append(base + (kept if perm is None else perm[kept]))
             starts.append(starts[-1] + int(keep.sum()))
             cams.append(c)
             intr.append([fx, fy, cx, cy])

@@ -42,7 +42,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from camlidar.costs.reflectivity_contrast import reflectivity_contrast
+from camlidar.costs.reflectivity_contrast import (
+    ContrastGrid,
+    grid_summary,
+    reflectivity_contrast_and_grid,
+)
 from camlidar.costs.scan_image_cost import (
     EdgeCost,
     HistogramCost,
@@ -141,13 +145,19 @@ def default_config(statistic: str) -> dict[str, Any]:
 
 
 def reflectivity_contrast_observations(
-    obs: ScanImageObservations, config: Mapping[str, Any]
+    obs: ScanImageObservations,
+    config: Mapping[str, Any],
+    grids: list[ContrastGrid] | None = None,
 ) -> ScanImageObservations:
     """``obs`` with every cloud's reflectivity replaced by its :func:`reflectivity_contrast`.
 
     The scale is the image side's: ``contrast_px`` pixels of camera 0 (``contrast_px / fx``
     radians), so both sides see about the same neighbourhood. Off (``obs`` as it is) with
     ``reflectivity_contrast`` false or ``contrast_px`` 0 (Pandey's plain grey level).
+    Each cloud's grid is its sweep's (laser lines × azimuth) when it is a spinning sweep in
+    firing order or has ring indices, else an elevation × azimuth grid
+    (:func:`~camlidar.costs.reflectivity_contrast.contrast_grid`); ``grids``, when given,
+    receives each cloud's choice (for the result's diagnostics).
     """
     px = float(config.get("contrast_px", 0.0))
     if not bool(config.get("reflectivity_contrast", False)) or not px > 0:
@@ -160,7 +170,9 @@ def reflectivity_contrast_observations(
         if cl.intensity is None:
             frames.append(fr)
             continue
-        c = reflectivity_contrast(cl.xyz, cl.intensity, cl.ring, sigma)
+        c, grid = reflectivity_contrast_and_grid(cl.xyz, cl.intensity, cl.ring, sigma)
+        if grids is not None:
+            grids.append(grid)
         frames.append(dataclasses.replace(fr, cloud=dataclasses.replace(cl, intensity=c)))
     return dataclasses.replace(obs, frames=tuple(frames))
 
@@ -513,7 +525,9 @@ def calibrate_scan_image(
             "option reflectivity_contrast: expected true or false, got "
             f"{config['reflectivity_contrast']!r}"
         )
-    obs_c = obs if statistic == "edge" else reflectivity_contrast_observations(obs, config)
+    grids: list[ContrastGrid] = []
+    obs_c = (obs if statistic == "edge"
+             else reflectivity_contrast_observations(obs, config, grids))
     pairs = prepare_pairs(
         obs_c,
         T_start,
@@ -752,6 +766,8 @@ def calibrate_scan_image(
         "pairs": int(pairs.n_pairs),
         "points": int(raw_cost.n_points),
         "start": start_src,
+        # the grid of the reflectivity's local contrast (sweep lines, ring lines, angular)
+        "reflectivity_grid": grid_summary(grids) if obs_c is not obs else "none (raw reflectivity)",
         # Each global-stage candidate: the stage's statistic and this statistic's score there.
         "global_candidates": [
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
