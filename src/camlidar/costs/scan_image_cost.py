@@ -264,11 +264,12 @@ def angular_edge_weights(
 
     The neighbours come from the directions instead of the lines: of a point's 12 nearest
     neighbours in direction (a k-d tree over unit vectors) within 2°, the nearest to its
-    left and to its right (more azimuth than elevation between them) and, with
-    ``vertical``, the nearest below and above. Order-free: a permutation of the cloud
-    permutes the weights. On a spinning sweep these are mostly the same neighbours as the
-    lines give, not exactly (a line's next point can sit farther than a point of the next
-    line).
+    left and to its right (within 18° of its row of elevation) and, with ``vertical``, the
+    nearest below and above (within 18° of its column of azimuth). Order-free: a
+    permutation of the cloud permutes the weights (but for neighbours at exactly equal
+    distances on one side). On a regular sweep these are the lines' neighbours; on a real
+    one mostly, not always (seen from the sensor's centre a laser line is no exact band of
+    elevation).
     """
     from scipy.spatial import cKDTree
 
