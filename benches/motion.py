@@ -26,7 +26,7 @@
 
     python benches/motion.py [--quick] [--sections abcdefgh] [--fiducial-noise-mm 0.5,1,2]
         [--tracks own|truth-predicted|exact] [--supersample K] [--track-affine]
-        [--track-errors]
+        [--track-local-affine PX] [--track-errors]
 """
 
 from __future__ import annotations
@@ -700,6 +700,10 @@ def main() -> int:
     ap.add_argument("--track-affine", action="store_true",
                     help="section (f): motion-discrete's track_affine (each track refined "
                          "under an affine patch warp)")
+    ap.add_argument("--track-local-affine", type=float, default=None, metavar="PX",
+                    help="section (f): motion-discrete's track_local_affine (each track "
+                         "re-fitted under the patch warp of its neighbours' flow within about "
+                         "PX pixels; default off)")
     ap.add_argument("--track-errors", action="store_true",
                     help="section (f): also measure the tracks against their exact partners "
                          "(robust sigma across the epipolar line by frames apart, px; one "
@@ -769,7 +773,8 @@ def main() -> int:
             f_options = {k: v for k, v in (("track_max_residual", args.track_max_residual),
                                            ("track_window", args.track_window),
                                            ("epipolar_loss", args.epipolar_loss),
-                                           ("epipolar_loss_scale", args.epipolar_loss_scale))
+                                           ("epipolar_loss_scale", args.epipolar_loss_scale),
+                                           ("track_local_affine", args.track_local_affine))
                          if v is not None}
             if args.covariance is not None:
                 kind, _, lag = args.covariance.partition(":")
@@ -870,6 +875,8 @@ def main() -> int:
         part += f"_ss{args.supersample}"
     if "f" in run and args.track_affine:
         part += "_affine"
+    if "f" in run and args.track_local_affine is not None:
+        part += f"_localaffine{args.track_local_affine:g}"
     if "f" in run and args.track_errors:
         part += "_trackerrors"
     if "g" in run and args.pair_steps != "1,2,3":

@@ -98,6 +98,9 @@ DEFAULTS: dict[str, Any] = {
     # the shear and scale between views that translational patches cannot; about 3x the
     # tracking time. Off: not better on every seed (README).
     "track_affine": False,
+    # None, or a radius r (px): re-fit every track under the patch warp that its neighbours'
+    # flow within ~r px gives (track_features(local_affine_px=r)). Off: README.
+    "track_local_affine": None,
     # Robust loss of the joint solve's epipolar distances ("huber" or "cauchy") and its
     # threshold / scale in standard deviations of a pair's distances.
     "epipolar_loss": "huber",
@@ -169,6 +172,25 @@ def _track_max_residual(cfg: Mapping[str, Any]) -> float | None:
             f"the median Lucas-Kanade residual of an image pair), got {value!r}"
         )
     return k
+
+
+def _track_local_affine(cfg: Mapping[str, Any]) -> float | None:
+    """Option ``track_local_affine``: ``None`` (off) or a positive radius in pixels."""
+    value = cfg["track_local_affine"]
+    if value is None:
+        return None
+    r = None if isinstance(value, bool) else _number_above(value, 0.0)
+    if r is None:
+        raise InputFormatError(
+            "option 'track_local_affine': expected null (off) or a positive radius in pixels "
+            f"(the neighbourhood whose flow gives each track's patch warp), got {value!r}"
+        )
+    if bool(cfg["track_affine"]):
+        raise InputFormatError(
+            "options 'track_affine' and 'track_local_affine' both refine the tracks' patch "
+            "warp: set only one of them"
+        )
+    return r
 
 
 def _loss_scale(cfg: Mapping[str, Any]) -> float:
@@ -266,7 +288,8 @@ def track_pairs(
         rotations=rotations, window=int(cfg["track_window"]),
         max_fb_px=float(cfg["track_fb_px"]), max_corners=int(cfg["max_corners"]),
         quality=float(cfg["corner_quality"]), min_distance=float(cfg["corner_distance"]),
-        max_residual=_track_max_residual(cfg), affine=bool(cfg["track_affine"]))
+        max_residual=_track_max_residual(cfg), affine=bool(cfg["track_affine"]),
+        local_affine_px=_track_local_affine(cfg))
     pairs = [EpipolarPair(c[0], c[1], sp) for c, sp in zip(corr, spans, strict=True)
              if c is not None]
     return pairs, reasons
@@ -305,6 +328,7 @@ def calibrate_motion_discrete(
     scheme = handeye._check_choice(cfg, "scheme", ("joint", "alternate"))
     fid_sigma, fid_floor = _fiducial_sigmas(cfg)
     _track_max_residual(cfg)  # checked before any tracking
+    _track_local_affine(cfg)
     loss = handeye._check_choice(cfg, "epipolar_loss", ("huber", "cauchy"))
     loss_scale = _loss_scale(cfg)
     setup = discrete_setup(obs, cfg)

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from camlidar.data.sensors import Image
-from camlidar.errors import InsufficientDataError
+from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 
 __all__ = [
@@ -48,6 +48,7 @@ def track_features(
     min_distance: float = 7.0,
     max_residual: float | None = None,
     affine: bool = False,
+    local_affine_px: float | None = None,
 ) -> tuple[Array, Array]:
     """Corners of ``g0`` tracked into ``g1``: (N, 2) and (N, 2) pixels, checked both ways.
 
@@ -75,8 +76,31 @@ def track_features(
             a translational patch then settles where the texture's gradients balance, not
             on the corner: an error that pairs with the same first image and similar
             motion share. Tracks whose affine fit fails are dropped.
+        local_affine_px: ``None`` (off), or the radius (Gaussian sigma, pixels) of the
+            neighbourhood from which each kept track's patch deformation is taken: the
+            Jacobian of the flow field of the neighbouring tracks (weighted least squares,
+            Cauchy-reweighted, :func:`_local_flow_jacobians`) gives the affine warp
+            ``I + J`` of the patch, and the track is re-fitted under that fixed warp, its
+            shift alone (:func:`_shift_under_warp`). The same correction of the parallax
+            deformation as ``affine``, but the warp comes from the flow of many tracks, not
+            from the six-parameter fit of one patch. Tracks whose neighbourhood cannot fix a
+            warp (too few or collinear neighbours) keep the identity; fits that do not
+            converge or leave the translational track by more than 1 px are dropped.
+            Exclusive with ``affine``.
     """
     import cv2
+
+    if local_affine_px is not None:
+        if affine:
+            raise InputFormatError("track_features: choose one of affine and local_affine_px")
+        try:
+            radius = float(local_affine_px)
+        except (TypeError, ValueError):
+            radius = float("nan")
+        if not (np.isfinite(radius) and radius > 0):
+            raise InputFormatError(
+                "track_features: local_affine_px must be a positive radius in pixels (or None), "
+                f"got {local_affine_px!r}")
 
     p0 = cv2.goodFeaturesToTrack(g0, maxCorners=int(max_corners), qualityLevel=float(quality),
                                  minDistance=float(min_distance), blockSize=7)
@@ -106,6 +130,10 @@ def track_features(
     if affine and uv0.shape[0]:
         uv1, good = _refine_affine(g0, g1w, uv0, uv1, int(window))
         uv0, uv1 = uv0[good], uv1[good]
+    if local_affine_px is not None and uv0.shape[0]:
+        A = np.eye(2)[None] + _local_flow_jacobians(uv0, uv1 - uv0, float(local_affine_px))
+        uv1, good = _shift_under_warp(g0, g1w, uv0, uv1, A, int(window))
+        uv0, uv1 = uv0[good], uv1[good]
     if H_1_0 is not None:
         q = np.column_stack([uv1, np.ones(uv1.shape[0])]) @ np.asarray(H_1_0, float).T
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -116,6 +144,32 @@ def track_features(
                   & (uv1[:, 0] <= w - 1) & (uv1[:, 1] <= h - 1))
         uv0, uv1 = uv0[inside], uv1[inside]
     return uv0, uv1
+
+
+def _sample(img: NDArray[np.float32], x: Array, y: Array) -> Array:
+    """Bilinear samples of ``img`` at pixels (x, y) (any equal shapes), NaN outside."""
+    import cv2
+
+    return cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan).astype(np.float64)
+
+
+def _patch_setup(
+    g0: NDArray[np.uint8], g1: NDArray[np.uint8], uv0: Array, window: int
+) -> tuple[Array, Array, NDArray[np.float32], NDArray[np.float32], NDArray[np.float32], Array]:
+    """What the patch refinements share: the window's offsets ``ux, uy`` (M,), ``g1`` as
+    float32 with its gradients, and the template, ``g0`` about each of ``uv0`` (N, M)."""
+    import cv2
+
+    r = (int(window) - 1) / 2.0
+    off = np.arange(-r, r + 1.0)
+    ux, uy = (a.ravel() for a in np.meshgrid(off, off))  # (M,)
+    f1 = g1.astype(np.float32)
+    # Central differences (g[x + 1] - g[x - 1]) / 2, sampled bilinearly like g1 itself.
+    gx = cv2.Sobel(f1, cv2.CV_32F, 1, 0, ksize=1) * 0.5
+    gy = cv2.Sobel(f1, cv2.CV_32F, 0, 1, ksize=1) * 0.5
+    T = _sample(g0.astype(np.float32), uv0[:, :1] + ux, uv0[:, 1:] + uy)
+    return ux, uy, f1, gx, gy, T
 
 
 def _refine_affine(
@@ -134,23 +188,8 @@ def _refine_affine(
         within ``max_shift_px`` of the translational track with a well-conditioned system
         and a warp within 30 % of the identity.
     """
-    import cv2
-
     n = uv0.shape[0]
-    r = (int(window) - 1) / 2.0
-    off = np.arange(-r, r + 1.0)
-    ux, uy = (a.ravel() for a in np.meshgrid(off, off))  # (M,)
-    f0 = g0.astype(np.float32)
-    f1 = g1.astype(np.float32)
-    # Central differences (g[x + 1] - g[x - 1]) / 2, sampled bilinearly like g1 itself.
-    gx = cv2.Sobel(f1, cv2.CV_32F, 1, 0, ksize=1) * 0.5
-    gy = cv2.Sobel(f1, cv2.CV_32F, 0, 1, ksize=1) * 0.5
-
-    def sample(img: NDArray[np.float32], x: Array, y: Array) -> Array:
-        return cv2.remap(img, x.astype(np.float32), y.astype(np.float32), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan).astype(np.float64)
-
-    T = sample(f0, uv0[:, :1] + ux, uv0[:, 1:] + uy)  # (N, M)
+    ux, uy, f1, gx, gy, T = _patch_setup(g0, g1, uv0, window)
     p = uv1.astype(np.float64)
     A = np.repeat(np.eye(2)[None], n, axis=0)
     good = np.all(np.isfinite(T), axis=1)
@@ -163,8 +202,8 @@ def _refine_affine(
         pi, Ai = p[i], A[i]
         x = pi[:, :1] + Ai[:, 0, :1] * ux + Ai[:, 0, 1:] * uy
         y = pi[:, 1:] + Ai[:, 1, :1] * ux + Ai[:, 1, 1:] * uy
-        res = sample(f1, x, y) - T[i]
-        sx, sy = sample(gx, x, y), sample(gy, x, y)
+        res = _sample(f1, x, y) - T[i]
+        sx, sy = _sample(gx, x, y), _sample(gy, x, y)
         finite = np.all(np.isfinite(res), axis=1)
         good[i[~finite]] = False
         res, sx, sy = (np.where(finite[:, None], v, 0.0) for v in (res, sx, sy))
@@ -188,6 +227,111 @@ def _refine_affine(
     good &= np.all(np.isfinite(p), axis=1)
     good &= np.linalg.norm(p - uv1, axis=1) <= max_shift_px
     good &= np.all(np.abs(A - np.eye(2)) < 0.3, axis=(1, 2))
+    return p, good
+
+
+def _local_flow_jacobians(
+    uv: Array, flow: Array, sigma_px: float, scale_px: float = 0.3, iterations: int = 8,
+) -> Array:
+    """Jacobian (N, 2, 2) of the flow field ``flow`` (N, 2) about each point ``uv`` (N, 2).
+
+    At every point a local affine flow ``f(x) = f_i + J_i (x - uv_i)`` is fitted to the
+    tracks within ``3 sigma_px``, Gaussian weights of scale ``sigma_px``, by iteratively
+    reweighted least squares with Cauchy weights on the residuals: a neighbourhood that
+    straddles a depth edge holds a second surface moving differently, and a weight that
+    falls off keeps the fit on the point's own surface. The first weights compare each
+    neighbour's flow with the point's own (scale ``4 scale_px``, the flow varying over the
+    neighbourhood), the later ones the residuals of the last fit (scale ``scale_px``).
+    ``J[i, k, l]`` is ``d flow_k / d x_l``. Where the neighbourhood cannot fix it (total
+    weight below 6 or the weighted spread of the offsets below ``sigma_px / 4`` in some
+    direction), ``J`` is 0.
+    """
+    from scipy.spatial import cKDTree
+
+    n = uv.shape[0]
+    J = np.zeros((n, 2, 2))
+    if n < 3:
+        return J
+    pairs = cKDTree(uv).query_pairs(3.0 * float(sigma_px), output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1], np.arange(n)])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0], np.arange(n)])
+    d = uv[j] - uv[i]  # (P, 2) offsets of the neighbours
+    w0 = np.exp(-np.sum(d**2, axis=1) / (2.0 * float(sigma_px) ** 2))
+    Z = np.column_stack([np.ones(len(i)), d])  # (P, 3) design row: 1, dx, dy
+    F = flow[j]
+    w = w0 / (1.0 + (np.linalg.norm(F - flow[i], axis=1) / (4.0 * scale_px)) ** 2)
+    sol: Array = np.zeros((n, 3, 2))
+    N = np.zeros((n, 3, 3))
+    for _ in range(iterations):
+        for a in range(3):
+            for b in range(a, 3):
+                N[:, a, b] = N[:, b, a] = np.bincount(i, w * Z[:, a] * Z[:, b], minlength=n)
+        rhs = np.stack([np.stack([np.bincount(i, w * Z[:, a] * F[:, k], minlength=n)
+                                  for k in range(2)], axis=1) for a in range(3)], axis=1)
+        with np.errstate(all="ignore"):
+            sol = np.asarray(np.linalg.solve(N + 1e-9 * np.eye(3), rhs), dtype=np.float64)
+        r = np.linalg.norm(F - np.einsum("pa,pak->pk", Z, sol[i]), axis=1)
+        w = w0 / (1.0 + (r / scale_px) ** 2)
+    # Well posed: enough weight, and offsets spread in both directions (weighted covariance
+    # of the offsets, eigenvalues).
+    tot = N[:, 0, 0]
+    with np.errstate(all="ignore"):
+        mean = N[:, 0, 1:] / tot[:, None]
+        cov = N[:, 1:, 1:] / tot[:, None, None] - mean[:, :, None] * mean[:, None, :]
+    cov = np.where(np.isfinite(cov), cov, 0.0)
+    posed = (tot >= 6.0) & (np.linalg.eigvalsh(cov)[:, 0] >= (float(sigma_px) / 4.0) ** 2)
+    posed &= np.all(np.isfinite(sol), axis=(1, 2))
+    J[posed] = sol[posed, 1:, :].transpose(0, 2, 1)
+    return J
+
+
+def _shift_under_warp(
+    g0: NDArray[np.uint8], g1: NDArray[np.uint8], uv0: Array, uv1: Array, A: Array,
+    window: int, iterations: int = 10, max_shift_px: float = 1.0,
+) -> tuple[Array, NDArray[np.bool_]]:
+    """Tracks ``uv0`` (N, 2) of ``g0`` re-fitted in ``g1`` under the fixed patch warps ``A``.
+
+    Gauss–Newton on ``sum_u (g1(uv1 + A u) - g0(uv0 + u))^2`` over the ``window`` x
+    ``window`` offsets ``u``, in the shift ``uv1`` only (``A`` (N, 2, 2) held), from the
+    given ``uv1`` (N, 2), all tracks at once (bilinear samples, as :func:`_refine_affine`).
+
+    Returns:
+        ``(uv1, good)``: (N, 2) re-fitted points and (N,) mask of the fits that converged
+        (last step below a thousandth of a pixel) within ``max_shift_px`` of the given
+        ``uv1`` with a well-conditioned system and a warp within 30 % of the identity.
+    """
+    ux, uy, f1, gx, gy, T = _patch_setup(g0, g1, uv0, window)
+    wx = A[:, 0, :1] * ux + A[:, 0, 1:] * uy  # (N, M) warped offsets
+    wy = A[:, 1, :1] * ux + A[:, 1, 1:] * uy
+    p = uv1.astype(np.float64).copy()
+    good = np.all(np.isfinite(T), axis=1) & np.all(np.abs(A - np.eye(2)) < 0.3, axis=(1, 2))
+    active = good.copy()
+    cond = np.zeros(p.shape[0])
+    for _ in range(iterations):
+        k = np.flatnonzero(active)
+        if k.size == 0:
+            break
+        x, y = p[k, :1] + wx[k], p[k, 1:] + wy[k]
+        res = _sample(f1, x, y) - T[k]
+        sx, sy = _sample(gx, x, y), _sample(gy, x, y)
+        finite = np.all(np.isfinite(res), axis=1)
+        good[k[~finite]] = False
+        res, sx, sy = (np.where(finite[:, None], v, 0.0) for v in (res, sx, sy))
+        a, b, c = np.sum(sx * sx, 1), np.sum(sx * sy, 1), np.sum(sy * sy, 1)
+        u, v = np.sum(sx * res, 1), np.sum(sy * res, 1)
+        det = a * c - b * b
+        with np.errstate(all="ignore"):
+            step = -np.column_stack([c * u - b * v, a * v - b * u]) / det[:, None]
+            # Smaller over larger eigenvalue of the 2 x 2 Gauss-Newton matrix.
+            disc = np.sqrt(((a - c) / 2.0) ** 2 + b * b)
+            cond[k] = ((a + c) / 2.0 - disc) / ((a + c) / 2.0 + disc)
+        step[~finite | ~np.isfinite(step).all(axis=1)] = 0.0
+        p[k] += step
+        active[k[np.all(np.abs(step) < 1e-3, axis=1) | ~finite]] = False
+    good &= ~active
+    good &= cond > 1e-6
+    good &= np.all(np.isfinite(p), axis=1)
+    good &= np.linalg.norm(p - uv1, axis=1) <= max_shift_px
     return p, good
 
 
@@ -343,6 +487,7 @@ def image_correspondences(
     min_distance: float = 7.0,
     max_residual: float | None = None,
     affine: bool = False,
+    local_affine_px: float | None = None,
 ) -> tuple[list[tuple[Array, Array] | None], list[str]]:
     """Per image pair: RANSAC-inlier correspondences or ``None``.
 
@@ -359,6 +504,8 @@ def image_correspondences(
         max_residual: optional cut on the Lucas–Kanade residual relative to the pair's
             median, see :func:`track_features`.
         affine: refine the tracks under an affine patch warp, see :func:`track_features`.
+        local_affine_px: re-fit the tracks under the patch warp of their neighbours' flow
+            (radius in pixels, ``None`` off), see :func:`track_features`.
 
     Returns:
         one ``(x0, x1)`` of normalised coordinates (or ``None`` when the pair failed) per
@@ -378,7 +525,7 @@ def image_correspondences(
         uv0, uv1 = track_features(grey[a], grey[b], H, window=window, max_fb_px=max_fb_px,
                                   max_corners=max_corners, quality=quality,
                                   min_distance=min_distance, max_residual=max_residual,
-                                  affine=affine)
+                                  affine=affine, local_affine_px=local_affine_px)
         try:
             out.append(normalised_inliers(uv0, uv1, camera, threshold_px))
         except InsufficientDataError as exc:
