@@ -75,7 +75,9 @@ def sweep_lines(xyz: F64) -> NDArray[np.int64]:
 
 @dataclass(frozen=True)
 class ContrastGrid:
-    """Which grid :func:`reflectivity_contrast` uses for one cloud, and why.
+    """How a cloud's points are laid out, and why: the grid that
+    :func:`~camlidar.costs.reflectivity_contrast.reflectivity_contrast` uses for it, and
+    whether :func:`~camlidar.costs.scan_image_cost.range_edge_weights` has lines to follow.
 
     Attributes:
         kind: ``"ring lines"`` (rows from the ring indices), ``"sweep lines"`` (rows from
@@ -134,7 +136,7 @@ def _thin_lines(n: int, dev: float, spacing: float) -> bool:
 
 
 def contrast_grid(xyz: F64, ring: NDArray[np.int64] | None) -> ContrastGrid:
-    """The grid :func:`reflectivity_contrast` takes for a cloud, with the reason.
+    """Whether a cloud has laser lines, and which (its :class:`ContrastGrid`, with the reason).
 
     Rows come from the laser lines when they are bands of elevation — at most 512 of them
     and the median distance of a point from its line's mean elevation at most four times
