@@ -208,8 +208,9 @@ def test_shuffled_kitti_frames_keep_the_objective_peak(shared_data: Path) -> Non
 def test_shuffled_kitti_frames_calibrate_with_the_default_mi(shared_data: Path) -> None:
     # The whole default method on shuffled sweeps (angular contrast grid, angular edge
     # weights), from the first +-10 cm / +-5 deg start of benches/targetless.py (rng 2024).
-    # Measured: 0.071 deg / 2.1 cm off the reference (ordered: 0.094 deg / 2.6 cm); over
-    # the benchmark's 10 starts 8 / 10 within 0.5 deg / 5 cm (ordered 10 / 10).
+    # Measured: 0.068 deg / 2.0 cm off the reference (ordered: 0.094 deg / 2.6 cm); over
+    # the benchmark's 10 starts 10 / 10 within 0.5 deg / 5 cm, 8 / 10 within 0.2 deg / 3 cm
+    # (ordered 10 / 10 and 9 / 10).
     folder = shared_data / DRIVE
     if not folder.is_dir():
         pytest.skip(f"{folder} is missing")

@@ -248,9 +248,14 @@ def range_edge_weights(
 _ANGULAR_NEIGHBOURS = 12
 # Farthest neighbour angular_edge_weights takes, as the sweep lines' 2 deg along a line.
 _MAX_NEIGHBOUR_RAD = math.radians(2.0)
-# A side's neighbour lies within atan(1/3) = 18 deg of the row (left, right) or the column
-# (below, above).
-_SECTOR_RATIO = 3.0
+# Left and right neighbours lie within atan(1/3) = 18 deg of the point's row: a line's own
+# points, not the next line's a little along. Below and above lie within atan(1/0.6) = 59
+# deg of its column, as wide as the lines' rule (the nearest point within 0.5 deg of
+# azimuth on the next line, about 0.4 deg away on a 64-line head, whose lasers also sit at
+# different azimuths). On shuffled KITTI drive 0005 (README) 59 deg gave 8-10 / 10 within
+# 0.5 deg / 5 cm over mi, nid, chi2, one camera and the rig, 18 deg 7-9 / 10, 45 deg 8 / 10.
+_ALONG_RATIO = 3.0
+_ACROSS_RATIO = 0.6
 
 
 def angular_edge_weights(
@@ -265,7 +270,7 @@ def angular_edge_weights(
     The neighbours come from the directions instead of the lines: of a point's 12 nearest
     neighbours in direction (a k-d tree over unit vectors) within 2°, the nearest to its
     left and to its right (within 18° of its row of elevation) and, with ``vertical``, the
-    nearest below and above (within 18° of its column of azimuth). Order-free: a
+    nearest below and above (within 59° of its column of azimuth). Order-free: a
     permutation of the cloud permutes the weights (but for neighbours at exactly equal
     distances on one side). On a regular sweep these are the lines' neighbours; on a real
     one mostly, not always (seen from the sensor's centre a laser line is no exact band of
@@ -288,10 +293,9 @@ def angular_edge_weights(
         d_el = el[nb] - el[:, None]
         # chord length of 2 deg; zero distance is the point itself (or a duplicate)
         near = (dist > 0) & (dist < 2.0 * math.sin(_MAX_NEIGHBOUR_RAD / 2.0))
-        # Within about 18 deg of the row or the column: a neighbour on the diagonal (the
-        # next line, a little along) is neither, as the sweep's lines would not pair them.
-        along = np.abs(d_el) * _SECTOR_RATIO < np.abs(d_az)
-        across = np.abs(d_az) * _SECTOR_RATIO < np.abs(d_el)
+        # A neighbour 18-31 deg off the row (the next line, a little along) is neither.
+        along = np.abs(d_el) * _ALONG_RATIO < np.abs(d_az)
+        across = np.abs(d_az) * _ACROSS_RATIO < np.abs(d_el)
         masks = (near & along & (d_az < 0), near & along & (d_az > 0),
                  near & across & (d_el < 0), near & across & (d_el > 0))
         rows = np.arange(ok.size)
