@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from camlidar.costs.laser_lines import ANGULAR_GRID, contrast_grid
 from camlidar.costs.reflectivity_contrast import (
     ContrastGrid,
     grid_summary,
@@ -785,6 +786,15 @@ def calibrate_scan_image(
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
+    if any(contrast_grid(fr.cloud.xyz, fr.cloud.ring).kind == ANGULAR_GRID
+           for fr in obs.frames):
+        # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
+        # within 0.2 deg / 3 cm than the same sweeps in firing order.
+        diag["guidance"] = [
+            "the clouds have no laser lines to follow (no ring indices, not stored in firing "
+            "order), so the contrast and the depth edges use angular neighbourhoods: if the "
+            "recording has ring indices or the sweep order, keep them for a more precise result"
+        ]
     if cov is not None and crlb is not None:
         sig = np.sqrt(np.diag(cov))
         sig0 = np.sqrt(np.diag(crlb))
