@@ -83,6 +83,8 @@ class PreparedPairs:
         labels: (n_pairs,) frame label and camera frame of each pair.
         source: (N,) index of each point in the frames' clouds laid end to end (frame 0's
             points first), or None: what :meth:`with_intensity` reads another reflectivity by.
+        frames_without_lines: how many of the frames' clouds had no laser lines
+            (:func:`~camlidar.costs.laser_lines.contrast_grid`), taken by angle instead.
     """
 
     P: F32
@@ -95,6 +97,7 @@ class PreparedPairs:
     T_cam_rig: F64
     labels: list[str]
     source: NDArray[np.int64] | None = None
+    frames_without_lines: int = 0
 
     def with_intensity(self, obs: ScanImageObservations) -> PreparedPairs:
         """The same pairs with the reflectivity of ``obs``'s clouds (same frames and points,
@@ -234,6 +237,14 @@ def range_edge_weights(
     if structure.kind == ANGULAR_GRID:
         return angular_edge_weights(xyz, gamma, min_jump, vertical, step_ratio)
     line = np.asarray(ring, dtype=np.int64) if structure.kind == RING_LINES else sweep_lines(xyz)
+    return _line_edge_weights(xyz, line, gamma, min_jump, vertical, step_ratio)
+
+
+def _line_edge_weights(
+    xyz: F64, line: NDArray[np.int64], gamma: float = 0.5, min_jump: float = 0.3,
+    vertical: bool = True, step_ratio: float = 3.0,
+) -> F32:
+    """:func:`range_edge_weights` of a cloud whose laser line of each point is ``line``."""
     r = np.linalg.norm(xyz, axis=1)
     az = np.arctan2(xyz[:, 1], xyz[:, 0])
     pairs = [_line_neighbours(r, az, line)]
@@ -361,7 +372,7 @@ def prepare_pairs(
     """
     T_ref = se3.validate_transform(T_rig_lidar_ref, "initial T_rig_lidar", tol=1e-5)
     Ps, Is, Ws, starts, cams, intr, greys, labels = [], [], [], [0], [], [], [], []
-    srcs, base = [], 0
+    srcs, base, without_lines = [], 0, 0
     tan_m = math.tan(math.radians(fov_margin_deg))
     for fr in obs.frames:
         xyz = fr.cloud.xyz
@@ -369,8 +380,9 @@ def prepare_pairs(
         # A cloud without laser lines is put in scan-like order first: the result then does
         # not depend on how its points were stored, and the kernels keep their cache hits.
         # Its edge weights need no lines, so only the points near a camera get them.
-        unordered = contrast_grid(xyz, fr.cloud.ring).kind == ANGULAR_GRID
-        perm = angular_order(xyz) if unordered else None
+        layout = contrast_grid(xyz, fr.cloud.ring).kind
+        perm = angular_order(xyz) if layout == ANGULAR_GRID else None
+        without_lines += perm is not None
         if perm is not None:
             xyz = xyz[perm]
             inten = None if inten is None else inten[perm]
@@ -383,7 +395,9 @@ def prepare_pairs(
             for c, (cam, (_, K)) in enumerate(zip(obs.cameras, views, strict=False))
         ]
         if perm is None:
-            wts = range_edge_weights(xyz, fr.cloud.ring, vertical=vertical_edges)
+            line = (np.asarray(fr.cloud.ring, dtype=np.int64) if layout == RING_LINES
+                    else sweep_lines(xyz))
+            wts = _line_edge_weights(xyz, line, vertical=vertical_edges)
         else:
             near = np.logical_or.reduce(keeps)
             wts = np.zeros(xyz.shape[0], dtype=np.float32)
@@ -418,6 +432,7 @@ def prepare_pairs(
         T_cam_rig=np.stack([np.asarray(T) for T in obs.T_cam_rig]),
         labels=labels,
         source=np.concatenate(srcs).astype(np.int64),
+        frames_without_lines=without_lines,
     )
 
 

@@ -42,7 +42,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from camlidar.costs.laser_lines import ANGULAR_GRID, contrast_grid
 from camlidar.costs.reflectivity_contrast import (
     ContrastGrid,
     grid_summary,
@@ -786,8 +785,7 @@ def calibrate_scan_image(
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
-    if any(contrast_grid(fr.cloud.xyz, fr.cloud.ring).kind == ANGULAR_GRID
-           for fr in obs.frames):
+    if pairs.frames_without_lines:
         # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
         # within 0.2 deg / 3 cm than the same sweeps in firing order.
         diag["guidance"] = [
