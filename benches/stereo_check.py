@@ -105,12 +105,11 @@ class DisparityFit:
             zs.append(q[:, 2])
         return np.concatenate(rs), np.concatenate(zs)
 
-    def normal_equations(self, T: F64, delta: float, scale: float) -> tuple[F64, F64, int]:
+    def normal_equations(self, T: F64, delta: float, scale: float) -> tuple[F64, F64]:
         """Cauchy-weighted (7, 7) J^T W J and J^T W r over left perturbations of ``T``
-        (camera frame) and the offset; the number of points used."""
+        (camera frame) and the offset."""
         H7 = np.zeros((7, 7))
         g7 = np.zeros(7)
-        n = 0
         fx, fy = self.K[0, 0], self.K[1, 1]
         for k in range(len(self.clouds)):
             q, val, du, dv = self._sample(T, k)
@@ -127,15 +126,14 @@ class DisparityFit:
             Jw = J * w[:, None]
             H7 += Jw.T @ J
             g7 += Jw.T @ r
-            n += z.size
-        return H7, g7, n
+        return H7, g7
 
     def fit(self, T: F64, with_offset: bool) -> tuple[F64, float]:
         delta = 0.0
         m = 7 if with_offset else 6
         for scale in SCALES_PX:
             for _ in range(15):
-                H7, g7, _ = self.normal_equations(T, delta, scale)
+                H7, g7 = self.normal_equations(T, delta, scale)
                 step = -np.linalg.solve(H7[:m, :m] + 1e-9 * np.eye(m), g7[:m])
                 T = se3.se3_exp(step[:6]) @ T
                 if with_offset:
