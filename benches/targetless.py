@@ -10,7 +10,7 @@
     python benches/targetless.py [--quick] [--trials N] [--sim-trials N] [--skip-sim]
         [--skip-real] [--sets 0,1] [--variants 0,3] [--scans 5,10] [--stats mi,nid] [--verbose]
         [--streets 10] [--pool-scans 40] [--image-scale 1] [--perturb-cm 10 --perturb-deg 5]
-        [--shuffle]
+        [--shuffle] [--option KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -182,9 +182,11 @@ def real_study(
     verbose: bool = False,
     perturb: tuple[float, float] = (0.1, 5.0),
     shuffle: bool = False,
+    extra: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts
-    (``shuffle``: on :func:`shuffled_clouds` of each set, the same starts)."""
+    (``shuffle``: on :func:`shuffled_clouds` of each set, the same starts; ``extra``: method
+    options set on top of every variant's)."""
     dm, ddeg = perturb
     rows = []
     sets = REAL_SETS[:2] if quick else REAL_SETS
@@ -207,7 +209,7 @@ def real_study(
             for _ in range(trials)
         ]
         for vlabel, stat, over in variants:
-            cfg = {**default_config(stat), **over}
+            cfg = {**default_config(stat), **over, **(extra or {})}
             errs, secs, cpu, fails = [], [], [], 0
             sig = None
             grid = ""
@@ -398,6 +400,7 @@ def sim_study(
     pool_scans: int = 40,
     checkpoint: Callable[[list[dict[str, Any]]], None] | None = None,
     image_scale: int = 1,
+    extra: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """Error spread against the reported uncertainty on a pool of simulated streets.
 
@@ -413,7 +416,8 @@ def sim_study(
 
     The images are 414x125 pixels times ``image_scale`` over the same field of view (3:
     KITTI's 1242x375); the method keeps its defaults, so ``contrast_px`` stays 6 pixels, a
-    third of the angle at scale 3, as on KITTI.
+    third of the angle at scale 3, as on KITTI. ``extra``: method options set on top of the
+    defaults.
 
     NEES = e^T C^-1 e with C the reported covariance (the CRLB of independent votes times
     the inflation tau); 6 expected, 95 % of trials below 12.59 when C is honest.
@@ -446,7 +450,8 @@ def sim_study(
             for stat in stats:
                 try:
                     res = calibrate_scan_image(
-                        ds.observations, stat, default_config(stat), None, stat
+                        ds.observations, stat, {**default_config(stat), **(extra or {})},
+                        None, stat
                     )
                 except CalibrationError:
                     fails[stat] += 1
@@ -519,14 +524,27 @@ def main() -> int:
     ap.add_argument("--pool-scans", type=int, default=None, help="stops per street (a); 40")
     ap.add_argument("--image-scale", type=int, default=1,
                     help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
+    ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                    help="a method option on top of the defaults (every variant, both studies); "
+                         "VALUE in JSON, e.g. init_uncertainty=[20,10]; repeatable")
     ap.add_argument("--out", default="targetless.json", help="JSON file name in benches/out")
     args = ap.parse_args()
+    extra: dict[str, Any] = {}
+    for item in args.option:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            ap.error(f"--option: expected KEY=VALUE, got {item!r}")
+        try:
+            extra[key] = json.loads(value)
+        except json.JSONDecodeError:
+            ap.error(f"--option {key}: VALUE must be JSON (a number, true/false, a list), "
+                     f"got {value!r}")
     trials = args.trials or (6 if args.quick else 20)
     sim_trials = args.sim_trials or (3 if args.quick else 20)
     print("command: python benches/targetless.py " + " ".join(sys.argv[1:]))
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {sys.version.split()[0]}")
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
-    out: dict[str, Any] = {"trials": trials}
+    out: dict[str, Any] = {"trials": trials, "options": extra}
     d = Path(__file__).resolve().parent / "out"
     d.mkdir(exist_ok=True)
     with threadpool_limits(1):
@@ -536,7 +554,7 @@ def main() -> int:
             variants = [int(v) for v in args.variants.split(",")] if args.variants else None
             out["real"] = real_study(trials, args.quick, sets, variants, args.verbose,
                                      (args.perturb_cm / 100.0, args.perturb_deg),
-                                     args.shuffle)
+                                     args.shuffle, extra)
             out["perturb_cm_deg"] = [args.perturb_cm, args.perturb_deg]
             if not args.skip_rig_check:
                 out["rig_consistency"] = rig_consistency(2 if args.quick else 5)
@@ -552,7 +570,7 @@ def main() -> int:
 
             out["sim"] = sim_study(
                 sim_trials, scans, args.stats.split(","), streets, pool_scans, keep,
-                image_scale=args.image_scale,
+                image_scale=args.image_scale, extra=extra,
             )
     out["load_average_end"] = os.getloadavg()[0]
     print(f"load average at end: {out['load_average_end']:.1f}")
