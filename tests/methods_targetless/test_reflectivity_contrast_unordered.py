@@ -158,9 +158,10 @@ def test_shuffled_garage_calibrates_with_the_default_mi() -> None:
     shuffled = m.calibrate(_shuffled(ds.observations), cfg, None)
     assert ordered.diagnostics["reflectivity_grid"] == RING_LINES
     assert shuffled.diagnostics["reflectivity_grid"].startswith("angular grid: no ring indices")
-    # the CLI prints this advice; a sweep with its rings gets none
-    assert "ring indices" in shuffled.diagnostics["guidance"][0]
-    assert "guidance" not in ordered.diagnostics
+    # the CLI prints this advice; a sweep with its rings gets none (both get the few-frames
+    # line of 4 scans)
+    assert "ring indices" in shuffled.diagnostics["guidance"][-1]
+    assert not any("ring indices" in g for g in ordered.diagnostics["guidance"])
     rot, trans = _errors(shuffled.primary.T, T_true)
     rot0, trans0 = _errors(ordered.primary.T, T_true)
     # Measured here: shuffled 0.027 deg / 0.065 cm, ordered 0.042 deg / 0.20 cm; with 5 scans,

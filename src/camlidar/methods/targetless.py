@@ -342,6 +342,49 @@ def _frame_jackknife(
     return cov, diag
 
 
+# A frame jackknife above this (rotation deg, translation mm; root of the block's trace)
+# means the frames disagree. Measured with mi on KITTI (README): wrong results on 2-3 frames
+# 1.4-6.3 deg / 7-28 cm; right ones on 10 frames of drive 0005 0.17-0.23 deg / 2.9-6.5 cm.
+_JACKKNIFE_DISAGREES = (0.5, 100.0)
+# Data of at most this many frames get a warning unless a jackknife found them agreeing
+# (KITTI, README: 0 of 10 trials within 0.5 deg / 5 cm on 2-3 frames, 10 of 10 on 10).
+_FEW_FRAMES = 4
+
+
+def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
+              frames_without_lines: int) -> list[str]:
+    """Advice lines for the result (``camlidar calibrate`` prints them): frames that disagree
+    (``jk``, the frame jackknife's diagnostics, or None), too few frames to trust without a
+    jackknife, clouds without laser lines."""
+    out: list[str] = []
+    if jk is not None and (jk["rotation_deg"] > _JACKKNIFE_DISAGREES[0]
+                           or jk["translation_mm"] > _JACKKNIFE_DISAGREES[1]):
+        offs = np.asarray(jk["offsets_mm_deg"], dtype=float)
+        rot = float(np.max(np.linalg.norm(offs[:, 3:], axis=1)))
+        tra = float(np.max(np.linalg.norm(offs[:, :3], axis=1))) / 10.0
+        out.append(
+            f"the frames disagree: leaving one out moves the result by up to {rot:.2g} deg / "
+            f"{tra:.2g} cm, a frame jackknife of {jk['rotation_deg']:.2g} deg / "
+            f"{jk['translation_mm'] / 10:.2g} cm (in the covariance): this result is likely a "
+            "wrong peak; calibrate on more frames (10 or more, varied scenes)")
+    elif jk is None and n_frames <= _FEW_FRAMES:
+        check = (f", or check it with frame_jackknife=true ({n_frames} more runs)"
+                 if n_frames >= 2 else "")
+        out.append(
+            f"only {n_frames} frame(s): with so few the statistics often prefer a wrong pose "
+            "that the reported covariance cannot show; calibrate on 10 or more frames of "
+            f"varied scenes{check}")
+    if frames_without_lines:
+        # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
+        # within 0.2 deg / 3 cm than the same sweeps in firing order.
+        out.append(
+            "the clouds have no laser lines to follow (no ring indices, not stored in firing "
+            "order), so the contrast and the depth edges use angular neighbourhoods: if the "
+            "recording has ring indices or the sweep order, keep them for a more precise result"
+        )
+    return out
+
+
 _STATISTICS = ("mi", "chi2", "nid", "edge")
 
 
@@ -785,14 +828,9 @@ def calibrate_scan_image(
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
-    if pairs.frames_without_lines:
-        # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
-        # within 0.2 deg / 3 cm than the same sweeps in firing order.
-        diag["guidance"] = [
-            "the clouds have no laser lines to follow (no ring indices, not stored in firing "
-            "order), so the contrast and the depth edges use angular neighbourhoods: if the "
-            "recording has ring indices or the sweep order, keep them for a more precise result"
-        ]
+    guidance = _guidance(jk, len(obs.frames), pairs.frames_without_lines)
+    if guidance:
+        diag["guidance"] = guidance
     if cov is not None and crlb is not None:
         sig = np.sqrt(np.diag(cov))
         sig0 = np.sqrt(np.diag(crlb))
