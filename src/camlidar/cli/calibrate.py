@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from camlidar.cli.options import add_bag_arguments
 
 
@@ -52,16 +54,24 @@ def run(args: argparse.Namespace) -> int:
     result = method.calibrate(ds.observations, config, initial)
     save_result(result, args.output)
     e = result.primary
-    sig = e.sigma()
+    held = e.held_covariance()
     print(f"{method.name}: {e.name} xyz_rpy = "
           + " ".join(f"{v:+.5f}" for v in e.xyz_rpy()) + " (m, rad)")
-    if sig is not None:
+    if held is not None:
+        sig = np.sqrt(np.diag(held[0]))
         print("  1-sigma (rho mm, phi deg): "
               + " ".join(f"{v * 1000:.2f}" for v in sig[:3]) + " | "
-              + " ".join(f"{v * 57.29577951308232:.3f}" for v in sig[3:]))
-    # Methods that can tell which direction is weakly observed say how to fix it.
+              + " ".join(f"{np.degrees(v):.3f}" for v in sig[3:])
+              + (f" with {held[1]} unobservable direction(s) held (see the note)"
+                 if held[1] else ""))
+    # A direction the data do not determine (held at the start, its variance inflated) is
+    # explained in the result's note; methods that can tell a weak direction say how to fix it.
+    note = result.diagnostics.get("note")
+    if isinstance(note, str) and note:
+        print(f"  note: {note}")
     guidance = result.diagnostics.get("guidance")
     for line in guidance if isinstance(guidance, list) else []:
         print(f"  advice: {line}")
     print(f"wrote {args.output}")
     return 0
+

@@ -10,7 +10,12 @@ from numpy.typing import NDArray
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 
-__all__ = ["Extrinsic"]
+__all__ = ["UNOBSERVED_VARIANCE", "Extrinsic"]
+
+# A covariance direction with at least this variance (a 100 m or 100 rad one-sigma) is a
+# direction the data do not determine: the motion methods hold it at the start and give it a
+# variance of 1e6 (optim.handeye_refine.UNOBSERVABLE_VARIANCE); no estimate is this loose.
+UNOBSERVED_VARIANCE = 1.0e4
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +82,23 @@ class Extrinsic:
         if self.covariance is None:
             return None
         return np.sqrt(np.clip(np.diag(self.covariance), 0.0, None))
+
+    def held_covariance(self) -> tuple[NDArray[np.float64], int] | None:
+        """The (6, 6) covariance with its unobservable directions held, and their count.
+
+        Directions with a variance of at least :data:`UNOBSERVED_VARIANCE` are removed (the
+        eigen-directions of the covariance), so what is left is the uncertainty of the
+        determined part with the undetermined one fixed where the method held it. Read per
+        axis, the full covariance would spread the huge variance into every axis the held
+        direction is not exactly orthogonal to (an estimated null direction is tilted a
+        little). ``None`` when there is no covariance.
+        """
+        if self.covariance is None:
+            return None
+        lam, V = np.linalg.eigh(0.5 * (self.covariance + self.covariance.T))
+        keep = lam < UNOBSERVED_VARIANCE
+        held = (V[:, keep] * np.clip(lam[keep], 0.0, None)) @ V[:, keep].T
+        return held, int(np.count_nonzero(~keep))
 
     def inverse(self) -> Extrinsic:
         """The same transform read the other way: ``T_child_parent`` with its covariance."""

@@ -102,20 +102,26 @@ def translation_rotation_sigma(
     With the left perturbation ``T = Exp(xi) T_mean``, the child origin moves by
     ``rho + phi x t`` to first order, so the translation covariance is ``J cov J^T`` with
     ``J = [I, -hat(t)]``; the rotation one-sigma is that of ``phi`` (small rotations about the
-    parent frame's x, y, z axes). ``None`` when the extrinsic has no covariance.
+    parent frame's x, y, z axes). Unobservable directions are held
+    (:meth:`~camlidar.data.extrinsic.Extrinsic.held_covariance`). ``None`` when the
+    extrinsic has no covariance.
     """
-    if e.covariance is None:
+    held = e.held_covariance()
+    if held is None:
         return None
+    cov = held[0]
     J = np.hstack([np.eye(3), -se3.hat(e.t)])
-    cov_t = J @ e.covariance @ J.T
+    cov_t = J @ cov @ J.T
     sig_t = np.sqrt(np.clip(np.diag(cov_t), 0.0, None))
-    sig_phi = np.sqrt(np.clip(np.diag(e.covariance)[3:], 0.0, None))
+    sig_phi = np.sqrt(np.clip(np.diag(cov)[3:], 0.0, None))
     return sig_t, sig_phi
 
 
 def _extrinsic_section(e: Extrinsic) -> str:
     x = e.xyz_rpy()
     sig = translation_rotation_sigma(e)
+    held_cov = e.held_covariance()
+    held = 0 if held_cov is None else held_cov[1]
     rows = []
     for k, axis in enumerate("xyz"):
         st = "-" if sig is None else f"{sig[0][k] * 1e3:.3f} mm"
@@ -133,7 +139,10 @@ def _extrinsic_section(e: Extrinsic) -> str:
         f"<p class='note'>Axes are those of the {_esc(e.parent)} frame. The translation is "
         f"the {_esc(e.child)} origin in that frame; its 1&sigma; and the 1&sigma; of a small "
         "rotation about each axis come from the covariance of the left perturbation "
-        "xi = (rho, phi).</p>"
+        "xi = (rho, phi)"
+        + (f", with its {held} unobservable direction(s) held where the method held them (the "
+           "diagnostics' note names them)" if held else "")
+        + ".</p>"
         f"<p>quaternion (x, y, z, w): {_esc(' '.join(f'{v:+.9f}' for v in q))}</p>"
         f"<pre>{_esc(matrix)}</pre>"
     )
