@@ -69,6 +69,18 @@ def test_demo_quick_one_method(tmp_path: Path, capsys: pytest.CaptureFixture[str
     result = load_result(out / "motion-lrf-handeye.yaml")
     assert result.method == "handeye"
     assert (out / "motion-lrf-handeye.png").is_file()
+    assert "noise textures" not in text  # no note for a method the scenario does not mislead
+
+
+def test_demo_says_where_the_scenario_misleads_a_method(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--method", "edge", "--out", str(out)]) == 0
+    text = " ".join(capsys.readouterr().out.split())  # the console wraps long lines
+    # the simulated garage's textures: the edge row ends degrees off (3.7 deg measured)
+    assert load_result(out / "spinning-lidar-edge.yaml").method == "edge"
+    assert "edge: the simulator's noise textures put strong image gradients everywhere" in text
+    assert "KITTI drive 0005" in text
 
 
 def test_overlay_of_a_swathe_uses_the_drawn_extrinsic(tmp_path: Path) -> None:

@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     for col in ("scenario", "method", "rotation error (deg)", "translation error (mm)",
                 "time (s)"):
         table.add_column(col, justify="right")
+    shown: list[str] = []  # methods with a result row
     for sc_name, sc in registered_scenarios().items():
         users = [m for m in methods.values() if m.scenario == sc_name]
         if args.method and not users:
@@ -74,10 +75,14 @@ def run(args: argparse.Namespace) -> int:
                 T = result.get(v.image.frame, v.sensor_frame).T
                 write_png(out / f"{sc_name}-{m.name}.png", draw_overlay(v, T), bgr=True)
             table.add_row(sc_name, m.name, f"{rot:.4f}", f"{trans * 1000:.2f}", f"{dt:.2f}")
+            shown.append(m.name)
         if not users:
             for v in (views_for(ds.observations, ds.truth) if has_views else [])[:1]:
                 T = ds.truth.get(v.image.frame, v.sensor_frame).T
                 write_png(out / f"{sc_name}-truth.png", draw_overlay(v, T), bgr=True)
     console.print(table)
+    for m in methods.values():
+        if m.demo_note and m.name in shown:
+            console.print(f"{m.name}: {m.demo_note}")
     console.print(f"results and overlays in {out}/")
     return 0

@@ -43,6 +43,8 @@ class Method:
         scenario: simulator scenario that ``camlidar demo`` feeds it, or ``None``.
         demo_config: config the demo runs the method with (an initial guess where the method
             needs one, iteration caps), with and without ``--quick``.
+        demo_note: one line the demo prints under its table when the simulated scenario is
+            known to mislead the method (what it does on real data instead), or ``""``.
     """
 
     name: str
@@ -52,6 +54,7 @@ class Method:
     defaults: Mapping[str, Any] = field(default_factory=dict)
     scenario: str | None = None
     demo_config: Mapping[str, Any] = field(default_factory=dict)
+    demo_note: str = ""
 
 
 @dataclass(frozen=True)

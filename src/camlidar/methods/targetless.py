@@ -858,6 +858,13 @@ _SUMMARIES = {
     "edge": "camera(s) + 3D lidar, no target: image edges vs lidar range discontinuities",
 }
 
+# Measured: README (targetless figures; the simulator's textures, KITTI drive 0005).
+_EDGE_DEMO_NOTE = (
+    "the simulator's noise textures put strong image gradients everywhere, which mislead the "
+    "edge score; on real streets (KITTI drive 0005, 10 frames) it ends within 0.5 deg / 5 cm "
+    "in 9-10 of 10 trials"
+)
+
 for _name in ("mi", "chi2", "nid", "edge"):
     register(
         Method(
@@ -869,5 +876,6 @@ for _name in ("mi", "chi2", "nid", "edge"):
             defaults=dict(EDGE_DEFAULTS) if _name == "edge" else dict(HISTOGRAM_DEFAULTS),
             scenario="spinning-lidar",
             demo_config=dict(QUICK),
+            demo_note=_EDGE_DEMO_NOTE if _name == "edge" else "",
         )
     )
