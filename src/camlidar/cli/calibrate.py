@@ -74,4 +74,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"  advice: {line}")
     print(f"wrote {args.output}")
     return 0
-
