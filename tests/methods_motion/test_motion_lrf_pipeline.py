@@ -156,6 +156,23 @@ def test_user_pose_files(tmp_path: Path):
     assert np.max(np.abs(se3.se3_log(r.primary.T @ se3.inverse(X)))) < 1e-7
 
 
+@pytest.mark.parametrize("bad, match", [
+    ("0.2 1 0 0 0 0 0 2", "not a unit quaternion"),  # norm 2: not a rotation
+    ("0.0 1 0 0 0 0 0 1", "strictly increasing"),  # the stamp of line 1 again
+    ("0.2 1 0 0 0 0 1", "7 columns, expected 8"),
+])
+def test_user_pose_files_with_a_bad_line_are_refused(tmp_path: Path, bad: str,
+                                                     match: str) -> None:
+    good = ["0.0 0 0 0 0 0 0 1", "0.1 0.5 0 0 0 0 0.1 0.99498743710662"]
+    (tmp_path / "cam.txt").write_text("\n".join([*good, bad]) + "\n")
+    (tmp_path / "lrf.txt").write_text("\n".join(good) + "\n")
+    (tmp_path / "dataset.yaml").write_text(
+        "camlidar_dataset: 1\nkind: motion-lrf\ncamera_poses: cam.txt\nlaser_poses: lrf.txt\n")
+    with pytest.raises(InputFormatError, match=match) as info:
+        load_dataset(tmp_path)
+    assert "cam.txt line 3" in str(info.value)
+
+
 def test_cli_simulate_and_calibrate(tmp_path: Path):
     data = tmp_path / "data"
     assert main(["simulate", "motion-lrf", "--seed", "5", "--steps", "20", "--no-images",

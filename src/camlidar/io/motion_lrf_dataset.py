@@ -33,6 +33,7 @@ from camlidar.geometry import se3
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
 from camlidar.io.npz import load_npz, save_npz
+from camlidar.io.pose_file import read_tum
 
 __all__ = ["read_motion_lrf", "read_tum_poses", "write_motion_lrf"]
 
@@ -86,28 +87,11 @@ def write_motion_lrf(obs: MotionLrfObservations, folder: Path) -> dict[str, Any]
 
 
 def read_tum_poses(path: Path) -> Trajectory:
-    """A TUM-format pose file (``t x y z qx qy qz qw`` per line, ``#`` comments)."""
+    """A TUM-format pose file (``t x y z qx qy qz qw`` per line, ``#`` comments), named after
+    its file: :func:`camlidar.io.pose_file.read_tum` (unit quaternions, increasing stamps)."""
     if not path.is_file():
         raise InputFormatError(f"{path}: no such pose file")
-    rows = []
-    for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
-        s = line.strip()
-        if not s or s.startswith("#"):
-            continue
-        parts = s.replace(",", " ").split()
-        if len(parts) != 8:
-            raise InputFormatError(
-                f"{path}:{n}: expected 8 numbers 't x y z qx qy qz qw', got {len(parts)}"
-            )
-        try:
-            rows.append([float(p) for p in parts])
-        except ValueError:
-            raise InputFormatError(f"{path}:{n}: not numeric: {s!r}") from None
-    if not rows:
-        raise InputFormatError(f"{path}: no poses")
-    a = np.array(rows)
-    T = np.array([se3.make_transform(se3.matrix_from_quat_xyzw(r[4:]), r[1:4]) for r in a])
-    return Trajectory(a[:, 0], T, world="world", body=path.stem)
+    return read_tum(path, world="world", body=path.stem)
 
 
 def _relative(P: NDArray[np.float64]) -> NDArray[np.float64]:
