@@ -131,9 +131,12 @@ def test_stated_uncertainty_recovers_a_10_deg_yaw_guess(garage, runs) -> None:  
     rot, trans = _errors(stated.primary.T, T_true)
     assert rot < 0.1 and trans < 0.01, (rot, trans)
     # Nine more starts for each global stage (the own and the edge stage): six turns about
-    # the axes and the three best separate points of the rotation grid.
+    # the axes and the three best separate points of the rotation grid; all nine search the
+    # coarsest level, the three best of them go on and become candidates.
     stages = [c["stage"] for c in stated.diagnostics["global_candidates"]]
-    assert stages == ["mi"] * 10 + ["edge"] * 12, stages
+    assert stages == ["mi"] * 4 + ["edge"] * 6, stages
+    assert stated.diagnostics["spread_starts_dropped"] == 12
+    assert default.diagnostics["spread_starts_dropped"] == 0
     assert len(default.diagnostics["global_candidates"]) == 4
     # The search region holds the stated box's corner (sqrt(3) x 10 deg) with a quarter to
     # spare; 20 cm x sqrt(3) x 1.25 stays inside the default 50 cm.
@@ -159,3 +162,23 @@ def test_histogram_candidates_keep_a_quarter_of_the_guess_votes(runs) -> None:  
     c.min_votes = 10  # the statistic's own floor (min_overlap=0) scores it
     assert np.isfinite(c(T_up[None])[0])
     c.min_votes = floor
+
+
+def test_a_raced_start_that_is_kept_follows_its_path(garage, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """All nine spread starts kept: the race (to 2-unit steps, then on from there) gives the
+    same bits as searching each start straight through (no race: a race step above the
+    starting step)."""
+    import camlidar.methods.targetless as tl
+
+    m = get_method("mi")
+    # a cheaper run: the own stage only, one blur level fewer
+    cfg = resolve_config(m, {"covariance": False, "init_uncertainty": [20.0, 10.0],
+                             "coarse_statistic": "own", "blur_levels_px": [1.0, 0.0]})
+    init = _rough_guess(garage.truth.primary.T)
+    monkeypatch.setattr(tl, "_SPREAD_KEEP", 9)
+    raced = m.calibrate(garage.observations, cfg, init)
+    monkeypatch.setattr(tl, "_RACE_STEP", 1e9)
+    straight = m.calibrate(garage.observations, cfg, init)
+    assert raced.diagnostics["spread_starts_dropped"] == 0
+    assert np.array_equal(raced.primary.T, straight.primary.T)
+    assert raced.diagnostics["global_candidates"] == straight.diagnostics["global_candidates"]

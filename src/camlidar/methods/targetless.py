@@ -446,6 +446,12 @@ def _rotation_grid(unc: tuple[float, float] | None, per_side: int = 3) -> F64:
     return np.column_stack([np.zeros((g.shape[0], 3)), g])
 
 
+# Spread starts (a stated init_uncertainty) that a stage searches to the end, the best by
+# their score once the coarsest level's compass steps are below _RACE_STEP (scaled units).
+_SPREAD_KEEP = 3
+_RACE_STEP = 2.0
+
+
 def _spread_starts(grid: F64, scores: F64, count: int = 6) -> list[F64]:
     """The ``count`` best-scoring grid rotations (``_rotation_grid``), at most one per
     neighbourhood: a point within one grid step (every axis; the grid's own spacing) of a
@@ -679,6 +685,7 @@ def calibrate_scan_image(
     # Later stages' starts depend on earlier results: step the bar by hand.
     bar_it = iter(progress(range(n_runs), f"{statistic} search", total=n_runs))
     skipped: list[str] = []
+    raced_out = 0  # spread starts dropped after the first level
     for k, (global_stat, global_cfg) in enumerate(run_stages):
         n_random = restarts if global_stat == statistic else coarse_restarts
         if global_stat != statistic and len(run_stages) > 1:
@@ -695,18 +702,48 @@ def calibrate_scan_image(
         stage_starts = [T_start]
         if k > 0 and best is not None:
             stage_starts.append(best[1])
-        stage_starts += [random_start() for _ in range(n_random)] + spread
-        for Tc in stage_starts:
-            next(bar_it, None)
+        stage_starts += [random_start() for _ in range(n_random)]
+        blurs = [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]
+        step0 = float(global_cfg["global_step_cm"])
+        # (pose, chart coordinates on the coarsest level or None, start step there) of each
+        # start this stage searches
+        queue: list[tuple[F64, F64 | None, float]] = [(Tc, None, step0) for Tc in stage_starts]
+        n_dropped = 0
+        race = bool(spread) and bool(config["global_search"]) and step0 >= _RACE_STEP
+        if race:
+            # Race the spread starts: each searches the coarsest level down to steps of
+            # _RACE_STEP, and only the _SPREAD_KEEP best of them go on from where they
+            # stopped (the compass search's state is its point and step, so a kept start
+            # follows the same path as without the race). Most end on the flanks of false
+            # peaks that already score well below the true one there.
+            raced = []
+            for Tc in spread:
+                next(bar_it, None)
+                cost = cost_at(blurs[0], Tc, global_stat, global_cfg, coarse=True)
+                chart = PoseChart(Tc)
+                r = compass_search(cost, chart, start_step=step0, min_step=_RACE_STEP)
+                evals += r.evaluations
+                raced.append((float(r.value), Tc, r.s))
+            stopped = step0
+            while stopped >= _RACE_STEP:  # the step at which the race's searches stopped
+                stopped *= 0.5
+            order = sorted(range(len(raced)), key=lambda i: -raced[i][0])[:_SPREAD_KEEP]
+            queue += [(raced[i][1], raced[i][2], stopped) for i in sorted(order)]
+            n_dropped = len(raced) - len(order)
+        else:
+            queue += [(Tc, None, step0) for Tc in spread]
+        for n_queued, (Tc, s0, step) in enumerate(queue):
+            if n_queued < len(stage_starts) or not race:
+                next(bar_it, None)  # a raced start stepped the bar in the race
             if config["global_search"]:
-                step = float(global_cfg["global_step_cm"])
-                for blur in [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]:
+                for level, blur in enumerate(blurs):
                     cost = cost_at(blur, Tc, global_stat, global_cfg, coarse=True)
                     chart = PoseChart(Tc)
-                    r = compass_search(cost, chart, start_step=step, min_step=0.5)
+                    r = compass_search(cost, chart, s0=s0 if level == 0 else None,
+                                       start_step=step, min_step=0.5)
                     evals += r.evaluations
                     Tc = chart.transform(r.s)
-                    step = max(step / 2.0, 2.0)
+                    step = max((step0 if level == 0 else step) / 2.0, 2.0)
                 if global_stat != statistic:
                     best_v = None if best is None else best[0]
                     Tc, n_ev = _polish(cost_at(levels[-1], Tc), Tc, best_v)
@@ -716,6 +753,7 @@ def calibrate_scan_image(
             candidates.append({"stage": global_stat, "score": v})
             if best is None or v > best[0]:
                 best = (v, Tc)
+        raced_out += n_dropped
     next(bar_it, None)  # let the bar finish
     assert best is not None
     T = best[1]
@@ -816,6 +854,8 @@ def calibrate_scan_image(
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
         ],
         "global_stages_skipped": skipped,
+        # init_uncertainty's extra starts that stopped after the coarsest level (_SPREAD_KEEP)
+        "spread_starts_dropped": raced_out,
         # the region around the start the searches stay in (max_offset_m / _deg, widened
         # to a stated init_uncertainty's box)
         "search_bounds_cm_deg": [round(max_m * 100.0, 1), round(float(np.degrees(max_rad)), 2)],
