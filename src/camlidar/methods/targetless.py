@@ -685,7 +685,7 @@ def calibrate_scan_image(
     # Later stages' starts depend on earlier results: step the bar by hand.
     bar_it = iter(progress(range(n_runs), f"{statistic} search", total=n_runs))
     skipped: list[str] = []
-    raced_out = 0  # spread starts dropped after the first level
+    raced_out = 0  # spread starts dropped in the race on the coarsest level
     for k, (global_stat, global_cfg) in enumerate(run_stages):
         n_random = restarts if global_stat == statistic else coarse_restarts
         if global_stat != statistic and len(run_stages) > 1:
@@ -854,7 +854,7 @@ def calibrate_scan_image(
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
         ],
         "global_stages_skipped": skipped,
-        # init_uncertainty's extra starts that stopped after the coarsest level (_SPREAD_KEEP)
+        # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # the region around the start the searches stay in (max_offset_m / _deg, widened
         # to a stated init_uncertainty's box)
