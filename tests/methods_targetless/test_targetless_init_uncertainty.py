@@ -1,4 +1,5 @@
-"""Options init_uncertainty (a rough initial guess sizes the global stage) and min_overlap."""
+"""Options init_uncertainty (a rough initial guess sizes the global stage), rough_guess_check
+(the default: a rotation grid decides whether the guess is that rough) and min_overlap."""
 
 from __future__ import annotations
 
@@ -35,8 +36,9 @@ def _errors(T: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
 
 @pytest.fixture(scope="module")
 def runs(garage):  # type: ignore[no-untyped-def]
-    """The default and init_uncertainty=[20, 10] from the rough guess; the default's
-    histogram costs are kept to check their vote floor."""
+    """From the rough guess: the plain search (rough_guess_check off, the default before
+    it), the default and init_uncertainty=[20, 10]; the plain run's histogram costs are kept
+    to check their vote floor."""
     import camlidar.methods.targetless as tl
 
     m = get_method("mi")
@@ -52,13 +54,17 @@ def runs(garage):  # type: ignore[no-untyped-def]
     mp = pytest.MonkeyPatch()
     mp.setattr(tl, "make_cost", keep)
     try:
-        default = m.calibrate(garage.observations, resolve_config(m, {"covariance": False}),
-                              init)
+        plain = m.calibrate(
+            garage.observations,
+            resolve_config(m, {"covariance": False, "rough_guess_check": False}),
+            init,
+        )
     finally:
         mp.undo()
+    default = m.calibrate(garage.observations, resolve_config(m, {"covariance": False}), init)
     cfg = resolve_config(m, {"covariance": False, "init_uncertainty": [20.0, 10.0]})
     stated = m.calibrate(garage.observations, cfg, init)
-    return init, default, stated, built
+    return init, plain, default, stated, built
 
 
 def test_options_are_checked(garage) -> None:  # type: ignore[no-untyped-def]
@@ -70,6 +76,11 @@ def test_options_are_checked(garage) -> None:  # type: ignore[no-untyped-def]
             m.calibrate(obs, resolve_config(m, {"init_uncertainty": bad}), None)
     with pytest.raises(InputFormatError, match="init_uncertainty"):
         resolve_config(m, {"init_uncertainty": "20,10"})
+    with pytest.raises(InputFormatError, match="rough_guess_check"):
+        resolve_config(m, {"rough_guess_check": "yes"})
+    with pytest.raises(InputFormatError, match="rough_guess_check"):
+        get_method("edge").calibrate(obs, {**resolve_config(get_method("edge"), None),
+                                           "rough_guess_check": 1}, None)
     for bad_f in (1.0, -0.1, 2):
         with pytest.raises(InputFormatError, match="min_overlap"):
             m.calibrate(obs, resolve_config(m, {"min_overlap": bad_f}), None)
@@ -124,10 +135,10 @@ def test_rotation_grid_starts_take_the_best_separate_hills() -> None:
 
 
 def test_stated_uncertainty_recovers_a_10_deg_yaw_guess(garage, runs) -> None:  # type: ignore[no-untyped-def]
-    _, default, stated, _ = runs
+    _, plain, _, stated, _ = runs
     T_true = garage.truth.primary.T
-    rot, _ = _errors(default.primary.T, T_true)
-    assert rot > 2.0, rot  # the default's starts do not reach the basin from 10 deg in yaw
+    rot, _ = _errors(plain.primary.T, T_true)
+    assert rot > 2.0, rot  # the plain search's starts do not reach the basin from 10 deg yaw
     rot, trans = _errors(stated.primary.T, T_true)
     assert rot < 0.1 and trans < 0.01, (rot, trans)
     # Nine more starts for each global stage (the own and the edge stage): six turns about
@@ -136,16 +147,55 @@ def test_stated_uncertainty_recovers_a_10_deg_yaw_guess(garage, runs) -> None:  
     stages = [c["stage"] for c in stated.diagnostics["global_candidates"]]
     assert stages == ["mi"] * 4 + ["edge"] * 6, stages
     assert stated.diagnostics["spread_starts_dropped"] == 12
-    assert default.diagnostics["spread_starts_dropped"] == 0
-    assert len(default.diagnostics["global_candidates"]) == 4
+    assert plain.diagnostics["spread_starts_dropped"] == 0
+    assert len(plain.diagnostics["global_candidates"]) == 4
     # The search region holds the stated box's corner (sqrt(3) x 10 deg) with a quarter to
     # spare; 20 cm x sqrt(3) x 1.25 stays inside the default 50 cm.
     assert stated.diagnostics["search_bounds_cm_deg"] == [50.0, 21.65]
-    assert default.diagnostics["search_bounds_cm_deg"] == [50.0, 15.0]
+    assert plain.diagnostics["search_bounds_cm_deg"] == [50.0, 15.0]
+    assert "rough_guess_check" not in stated.diagnostics  # stated: nothing to check
+
+
+def test_default_checks_a_rough_guess_and_searches_it_as_stated(garage, runs) -> None:  # type: ignore[no-untyped-def]
+    """The plain search ends at a false peak; a rotation grid over +-10 deg outscores it on
+    the coarsest level, so the stated [20, 10]'s extra starts are searched too."""
+    _, plain, default, _, _ = runs
+    check = default.diagnostics["rough_guess_check"]
+    assert check["rough"] is True and check["grid_best"] > check["search_best"], check
+    rot, trans = _errors(default.primary.T, garage.truth.primary.T)
+    assert rot < 0.1 and trans < 0.01, (rot, trans)
+    # the plain search's four candidates, then three raced starts in each of the two stages
+    stages = [c["stage"] for c in default.diagnostics["global_candidates"]]
+    assert default.diagnostics["global_candidates"][:4] == plain.diagnostics["global_candidates"]
+    assert stages[4:] == ["mi"] * 3 + ["edge"] * 3, stages
+    assert default.diagnostics["spread_starts_dropped"] == 12
+    assert default.diagnostics["search_bounds_cm_deg"] == [50.0, 21.65]
+
+
+def test_default_keeps_the_plain_result_for_a_good_guess(garage) -> None:  # type: ignore[no-untyped-def]
+    """A guess 2 cm / 1 deg off: the plain search's result outscores every grid rotation,
+    so it stands, bit for bit the same as with the check off."""
+    m = get_method("mi")
+    T_true = garage.truth.primary.T
+    T0 = se3.se3_exp(np.r_[0.02, -0.01, 0.01, np.radians([1.0, -0.5, 0.5])]) @ T_true
+    init = CalibrationResult("guess", (Extrinsic(T0, "cam0", "lidar"),))
+    # a cheaper run: the own stage only
+    over = {"covariance": False, "coarse_statistic": "own"}
+    checked = m.calibrate(garage.observations, resolve_config(m, over), init)
+    plain = m.calibrate(garage.observations,
+                        resolve_config(m, {**over, "rough_guess_check": False}), init)
+    check = checked.diagnostics["rough_guess_check"]
+    assert check["rough"] is False and check["search_best"] >= check["grid_best"], check
+    assert "rough_guess_check" not in plain.diagnostics
+    assert np.array_equal(checked.primary.T, plain.primary.T)
+    assert checked.diagnostics["global_candidates"] == plain.diagnostics["global_candidates"]
+    assert checked.diagnostics["search_bounds_cm_deg"] == [50.0, 15.0]
+    rot, trans = _errors(checked.primary.T, T_true)
+    assert rot < 0.1 and trans < 0.01, (rot, trans)
 
 
 def test_histogram_candidates_keep_a_quarter_of_the_guess_votes(runs) -> None:  # type: ignore[no-untyped-def]
-    init, _, _, built = runs
+    init, _, _, _, built = runs
     T0 = init.primary.T
     hist = [c for c in built if isinstance(c, HistogramCost)]
     assert hist

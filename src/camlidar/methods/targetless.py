@@ -12,7 +12,10 @@ Pipeline, all on ``T_rig_lidar`` (rig = first camera):
    the ``edge`` stage, whose basin is wide on real streets), optional random restarts, and
    for a stated ``init_uncertainty`` (how rough the guess is) the guess turned by that
    angle about each axis and the best points of a rotation grid over it, with bounds that
-   hold the stated box; the candidate the method's
+   hold the stated box; when none is stated, ``rough_guess_check`` (the histogram
+   statistics' default) scores that grid for a +-20 cm / +-10 deg box against the search's
+   result and, if a grid rotation scores higher, searches those extra starts too; the
+   candidate the method's
    statistic scores best goes on (multi-start, chosen by the objective), and no histogram
    candidate with under ``min_overlap`` of the guess's votes can win;
 3. local stage: Barzilai–Borwein ascent (seed 002 eq. 10–11) or Nelder–Mead (seed 001);
@@ -108,6 +111,10 @@ DEFAULTS: dict[str, Any] = {
     # [] = not stated. Sizes the global stage: more starts (_global_spread, _rotation_grid)
     # and wider bounds
     "init_uncertainty": [],
+    # when init_uncertainty is not stated: after the plain search, one batched pass scores
+    # the rotation grid of a tape-measure box (_ROUGH_GUESS_BOX) against its result; if a
+    # grid rotation scores higher, that box's extra starts are searched too
+    "rough_guess_check": False,
     # a histogram candidate needs at least this fraction of the initial guess's votes
     # (points projected into the images); 0 = only the statistic's own floor of 10 votes
     "min_overlap": 0.25,
@@ -134,6 +141,7 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     "blur_levels_px": [1.0, 0.0],
     "global_step_cm": 16.0,
     "coarse_statistic": "own,edge",
+    "rough_guess_check": True,
 }
 EDGE_DEFAULTS: dict[str, Any] = {**DEFAULTS, "restarts": 2}
 QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
@@ -451,6 +459,10 @@ def _rotation_grid(unc: tuple[float, float] | None, per_side: int = 3) -> F64:
 _SPREAD_KEEP = 3
 _RACE_STEP = 2.0
 
+# rough_guess_check: the box (metres, radians per axis) whose rotation grid is scored
+# against the plain search's result: a tape-measure guess.
+_ROUGH_GUESS_BOX = (0.20, float(np.radians(10.0)))
+
 
 def _spread_starts(grid: F64, scores: F64, count: int = 6) -> list[F64]:
     """The ``count`` best-scoring grid rotations (``_rotation_grid``), at most one per
@@ -604,11 +616,24 @@ def calibrate_scan_image(
     max_rad = float(np.radians(float(config["max_offset_deg"])))
     if not (max_m > 0 and max_rad > 0):
         raise InputFormatError("options max_offset_m and max_offset_deg must be positive")
+    if not isinstance(config.get("rough_guess_check", False), bool):
+        raise InputFormatError(
+            "option rough_guess_check: expected true or false, got "
+            f"{config['rough_guess_check']!r}"
+        )
+    # Not stated: the plain search's result may still be checked against a rotation grid
+    # over a tape-measure guess's box.
+    auto = (unc is None and bool(config.get("rough_guess_check", False))
+            and bool(config["global_search"]))
+    box = _ROUGH_GUESS_BOX if auto else unc
+    # The truth may sit at a corner of the box (sqrt(3) x per axis): the search region
+    # keeps a quarter more than that.
+    box_m, box_rad = max_m, max_rad
+    if box is not None:
+        box_m = max(max_m, 1.25 * np.sqrt(3.0) * box[0])
+        box_rad = max(max_rad, 1.25 * np.sqrt(3.0) * box[1])
     if unc is not None:
-        # The truth may sit at a corner of the stated box (sqrt(3) x per axis): the search
-        # region keeps a quarter more than that.
-        max_m = max(max_m, 1.25 * np.sqrt(3.0) * unc[0])
-        max_rad = max(max_rad, 1.25 * np.sqrt(3.0) * unc[1])
+        max_m, max_rad = box_m, box_rad
 
     stages = _global_stages(statistic, config)
 
@@ -660,101 +685,147 @@ def calibrate_scan_image(
         )
 
     chart0 = PoseChart(T_start)
+    first_own = ([float(b) for b in config["blur_levels_px"]] or [0.0])[0]
+
+    def spread_starts(box: tuple[float, float], grid: F64, grid_scores: F64) -> list[F64]:
+        # the guess turned about each axis and the grid's best separate points
+        return [chart0.transform(g) for g in _global_spread(box)
+                + _spread_starts(grid, grid_scores, count=3)]
+
     spread: list[F64] = []
     if unc is not None and config["global_search"]:
         # A rotation grid over the stated box, scored by this statistic at its coarsest
         # level at the guess's translation; its best separate points start every stage.
         grid = _rotation_grid(unc)
-        first_own = ([float(b) for b in config["blur_levels_px"]] or [0.0])[0]
         grid_scores = chart0.evaluate(cost_at(first_own, T_start, coarse=True), grid)
         evals += grid.shape[0]
-        spread = [chart0.transform(g) for g in _global_spread(unc)
-                  + _spread_starts(grid, grid_scores, count=3)]
+        spread = spread_starts(unc, grid, grid_scores)
     best: tuple[float, F64] | None = None
     candidates: list[dict[str, Any]] = []
     own: tuple[str, Mapping[str, Any]] = (statistic, config)
     run_stages = stages if config["global_search"] else [own]
-
-    # The spread starts go to every stage: on KITTI the edge stage's candidate from one of
-    # them won, on the simulated garage (whose textures mislead the edge score) the own
-    # stage's.
-    n_runs = sum(
-        1 + (k > 0) + (restarts if st == statistic else coarse_restarts) + len(spread)
-        for k, (st, _) in enumerate(run_stages)
-    )
-    # Later stages' starts depend on earlier results: step the bar by hand.
-    bar_it = iter(progress(range(n_runs), f"{statistic} search", total=n_runs))
     skipped: list[str] = []
     raced_out = 0  # spread starts dropped in the race on the coarsest level
-    for k, (global_stat, global_cfg) in enumerate(run_stages):
-        n_random = restarts if global_stat == statistic else coarse_restarts
-        if global_stat != statistic and len(run_stages) > 1:
-            # An extra start, not the objective: data the other score cannot use (no depth
-            # edges near the images) skips it, and the diagnostics say so.
-            try:
-                first_blur = ([float(b) for b in global_cfg["blur_levels_px"]] or [0.0])[0]
-                raw_cost_at(first_blur, T_start, global_stat, global_cfg, coarse=True)
-            except InsufficientDataError as exc:
-                skipped.append(f"{global_stat} stage skipped: {exc}")
-                for _ in range(1 + (k > 0) + n_random + len(spread)):
+
+    def search_stages(spread: list[F64], plain_starts: bool, label: str) -> None:
+        """Every global stage from the spread starts (raced) and, with ``plain_starts``,
+        from the guess, the best candidate so far and the random restarts; updates
+        ``best``, ``candidates``, ``evals``, ``raced_out``."""
+        nonlocal best, evals, raced_out
+        # The spread starts go to every stage: on KITTI the edge stage's candidate from one
+        # of them won, on the simulated garage (whose textures mislead the edge score) the
+        # own stage's.
+        n_runs = sum(
+            (1 + (k > 0) + (restarts if st == statistic else coarse_restarts)
+             if plain_starts else 0) + len(spread)
+            for k, (st, _) in enumerate(run_stages)
+        )
+        # Later stages' starts depend on earlier results: step the bar by hand.
+        bar_it = iter(progress(range(n_runs), label, total=n_runs))
+        for k, (global_stat, global_cfg) in enumerate(run_stages):
+            n_random = restarts if global_stat == statistic else coarse_restarts
+            n_plain = 1 + (k > 0) + n_random if plain_starts else 0
+            if global_stat != statistic and len(run_stages) > 1:
+                # An extra start, not the objective: data the other score cannot use (no
+                # depth edges near the images) skips it, and the diagnostics say so.
+                try:
+                    first_blur = ([float(b) for b in global_cfg["blur_levels_px"]]
+                                  or [0.0])[0]
+                    raw_cost_at(first_blur, T_start, global_stat, global_cfg, coarse=True)
+                except InsufficientDataError as exc:
+                    if plain_starts:
+                        skipped.append(f"{global_stat} stage skipped: {exc}")
+                    for _ in range(n_plain + len(spread)):
+                        next(bar_it, None)
+                    continue
+            stage_starts = []
+            if plain_starts:
+                stage_starts = [T_start]
+                if k > 0 and best is not None:
+                    stage_starts.append(best[1])
+                stage_starts += [random_start() for _ in range(n_random)]
+            blurs = [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]
+            step0 = float(global_cfg["global_step_cm"])
+            # (pose, chart coordinates on the coarsest level or None, start step there) of
+            # each start this stage searches
+            queue: list[tuple[F64, F64 | None, float]] = [
+                (Tc, None, step0) for Tc in stage_starts
+            ]
+            n_dropped = 0
+            race = bool(spread) and bool(config["global_search"]) and step0 >= _RACE_STEP
+            if race:
+                # Race the spread starts: each searches the coarsest level down to steps of
+                # _RACE_STEP, and only the _SPREAD_KEEP best of them go on from where they
+                # stopped (the compass search's state is its point and step, so a kept
+                # start follows the same path as without the race). Most end on the flanks
+                # of false peaks that already score well below the true one there.
+                raced = []
+                for Tc in spread:
                     next(bar_it, None)
-                continue
-        stage_starts = [T_start]
-        if k > 0 and best is not None:
-            stage_starts.append(best[1])
-        stage_starts += [random_start() for _ in range(n_random)]
-        blurs = [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]
-        step0 = float(global_cfg["global_step_cm"])
-        # (pose, chart coordinates on the coarsest level or None, start step there) of each
-        # start this stage searches
-        queue: list[tuple[F64, F64 | None, float]] = [(Tc, None, step0) for Tc in stage_starts]
-        n_dropped = 0
-        race = bool(spread) and bool(config["global_search"]) and step0 >= _RACE_STEP
-        if race:
-            # Race the spread starts: each searches the coarsest level down to steps of
-            # _RACE_STEP, and only the _SPREAD_KEEP best of them go on from where they
-            # stopped (the compass search's state is its point and step, so a kept start
-            # follows the same path as without the race). Most end on the flanks of false
-            # peaks that already score well below the true one there.
-            raced = []
-            for Tc in spread:
-                next(bar_it, None)
-                cost = cost_at(blurs[0], Tc, global_stat, global_cfg, coarse=True)
-                chart = PoseChart(Tc)
-                r = compass_search(cost, chart, start_step=step0, min_step=_RACE_STEP)
-                evals += r.evaluations
-                raced.append((float(r.value), Tc, r.s))
-            stopped = step0
-            while stopped >= _RACE_STEP:  # the step at which the race's searches stopped
-                stopped *= 0.5
-            order = sorted(range(len(raced)), key=lambda i: -raced[i][0])[:_SPREAD_KEEP]
-            queue += [(raced[i][1], raced[i][2], stopped) for i in sorted(order)]
-            n_dropped = len(raced) - len(order)
-        else:
-            queue += [(Tc, None, step0) for Tc in spread]
-        for n_queued, (Tc, s0, step) in enumerate(queue):
-            if n_queued < len(stage_starts) or not race:
-                next(bar_it, None)  # a raced start stepped the bar in the race
-            if config["global_search"]:
-                for level, blur in enumerate(blurs):
-                    cost = cost_at(blur, Tc, global_stat, global_cfg, coarse=True)
+                    cost = cost_at(blurs[0], Tc, global_stat, global_cfg, coarse=True)
                     chart = PoseChart(Tc)
-                    r = compass_search(cost, chart, s0=s0 if level == 0 else None,
-                                       start_step=step, min_step=0.5)
+                    r = compass_search(cost, chart, start_step=step0, min_step=_RACE_STEP)
                     evals += r.evaluations
-                    Tc = chart.transform(r.s)
-                    step = max((step0 if level == 0 else step) / 2.0, 2.0)
-                if global_stat != statistic:
-                    best_v = None if best is None else best[0]
-                    Tc, n_ev = _polish(cost_at(levels[-1], Tc), Tc, best_v)
-                    evals += n_ev
-            final_cost = cost_at(levels[-1], Tc)
-            v = float(final_cost(Tc[None])[0])
-            candidates.append({"stage": global_stat, "score": v})
-            if best is None or v > best[0]:
-                best = (v, Tc)
-        raced_out += n_dropped
-    next(bar_it, None)  # let the bar finish
+                    raced.append((float(r.value), Tc, r.s))
+                stopped = step0
+                while stopped >= _RACE_STEP:  # the step at which the race's searches stopped
+                    stopped *= 0.5
+                order = sorted(range(len(raced)), key=lambda i: -raced[i][0])[:_SPREAD_KEEP]
+                queue += [(raced[i][1], raced[i][2], stopped) for i in sorted(order)]
+                n_dropped = len(raced) - len(order)
+            else:
+                queue += [(Tc, None, step0) for Tc in spread]
+            for n_queued, (Tc, s0, step) in enumerate(queue):
+                if n_queued < len(stage_starts) or not race:
+                    next(bar_it, None)  # a raced start stepped the bar in the race
+                if config["global_search"]:
+                    for level, blur in enumerate(blurs):
+                        cost = cost_at(blur, Tc, global_stat, global_cfg, coarse=True)
+                        chart = PoseChart(Tc)
+                        r = compass_search(cost, chart, s0=s0 if level == 0 else None,
+                                           start_step=step, min_step=0.5)
+                        evals += r.evaluations
+                        Tc = chart.transform(r.s)
+                        step = max((step0 if level == 0 else step) / 2.0, 2.0)
+                    if global_stat != statistic:
+                        best_v = None if best is None else best[0]
+                        Tc, n_ev = _polish(cost_at(levels[-1], Tc), Tc, best_v)
+                        evals += n_ev
+                final_cost = cost_at(levels[-1], Tc)
+                v = float(final_cost(Tc[None])[0])
+                candidates.append({"stage": global_stat, "score": v})
+                if best is None or v > best[0]:
+                    best = (v, Tc)
+            raced_out += n_dropped
+        next(bar_it, None)  # let the bar finish
+
+    search_stages(spread, True, f"{statistic} search")
+    rough: dict[str, Any] | None = None
+    if auto and best is not None:
+        # rough_guess_check: the rotation grid of a tape-measure box (_ROUGH_GUESS_BOX),
+        # scored as a stated box's grid is (the statistic's coarsest level, at the guess's
+        # translation), against the plain search's best candidate on the same cost. If a
+        # grid point scores higher, that candidate is not the coarse peak it should be
+        # (from a guess 11-14 deg off on KITTI it was a false peak; a right one outscores
+        # every grid point, which misses a sharp peak by up to 1.7 deg per axis), and the
+        # stated box's extra starts are searched too.
+        assert box is not None
+        check_cost = _bounded(raw_cost_at(first_own, T_start, coarse=True), T_start, box_m,
+                              box_rad)
+        grid = _rotation_grid(box)
+        scores = chart0.evaluate(check_cost, np.vstack([grid, chart0.coords(best[1])]))
+        evals += scores.shape[0]
+        grid_scores, found = scores[:-1], float(scores[-1])
+        finite = grid_scores[np.isfinite(grid_scores)]
+        top = float(finite.max()) if finite.size else float("-inf")
+        is_rough = top > found
+        rough = {"rough": bool(is_rough),
+                 "grid_best": round(top, 6) if np.isfinite(top) else None,
+                 "search_best": round(found, 6) if np.isfinite(found) else None}
+        if is_rough:
+            max_m, max_rad = box_m, box_rad
+            search_stages(spread_starts(box, grid, grid_scores), False,
+                          f"{statistic} search (rough guess)")
     assert best is not None
     T = best[1]
     # Local stage on the finest level.
@@ -856,6 +927,9 @@ def calibrate_scan_image(
         "global_stages_skipped": skipped,
         # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
+        # rough_guess_check: whether a grid rotation outscored the plain search's result
+        # (then init_uncertainty [20, 10]'s extra starts were searched too), both scores
+        **({"rough_guess_check": rough} if rough is not None else {}),
         # the region around the start the searches stay in (max_offset_m / _deg, widened
         # to a stated init_uncertainty's box)
         "search_bounds_cm_deg": [round(max_m * 100.0, 1), round(float(np.degrees(max_rad)), 2)],
