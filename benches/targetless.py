@@ -215,6 +215,7 @@ def real_study(
             grid = ""
             ref_cost, ref_peak = reference_peak(obs, stat, cfg)
             above = 0
+            rough = 0  # trials whose guess the rough-guess check searched as [20, 10]
             for i_t, T0 in enumerate(starts):
                 init = CalibrationResult("start", (Extrinsic(T0, obs.rig_frame, obs.lidar_frame),))
                 t0, c0 = time.perf_counter(), time.process_time()
@@ -242,6 +243,7 @@ def real_study(
                         f"{secs[-1]:.1f} s  final {res.diagnostics['cost']:.5f}  {cands}",
                         flush=True,
                     )
+                rough += int(bool(res.diagnostics.get("rough_guess_check", {}).get("rough")))
                 if res.primary.covariance is not None:
                     sig = res.primary.sigma()
                 grid = str(res.diagnostics.get("reflectivity_grid", ""))
@@ -270,6 +272,7 @@ def real_study(
                 "reflectivity_grid": grid,
                 # trials off by more than 0.5 deg / 5 cm whose end scores above the peak
                 "off_trials_scored_above_reference_peak": above,
+                "rough_guess_searched": rough,
                 "crlb_sigma_mm_deg": None
                 if sig is None
                 else [float(v) for v in np.r_[sig[:3] * 1000, np.degrees(sig[3:])]],
@@ -280,7 +283,7 @@ def real_study(
                 f"{row['within_0.2deg_3cm']:5.0%} "
                 f"rot {row['median_rot_deg']:.3f} deg  trans {row['median_trans_cm']:.1f} cm  "
                 f"{row['mean_s']:.1f} s ({row['mean_cpu_s']:.1f} CPU s)  "
-                f"off and above ref. peak {above}/{trials}"
+                f"off and above ref. peak {above}/{trials}  rough guess {rough}/{trials}"
                 + (f"  [{grid.split(':')[0]}]" if shuffle else ""),
                 flush=True,
             )
@@ -386,6 +389,8 @@ def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
         "median_nees": float(np.median(ne)) if len(ne) else None,
         "nees_below_12.59": float(np.mean(ne < 12.59)) if len(ne) else None,
         "mean_s": float(np.mean([r["seconds"] for r in recs])) if recs else None,
+        # trials whose guess the rough-guess check searched as init_uncertainty [20, 10]
+        "rough_guess_searched": int(sum(bool(r.get("rough_guess")) for r in recs)),
         "wall_s": time.perf_counter() - t_n,
         "per_trial": recs,
     }
@@ -460,7 +465,9 @@ def sim_study(
                 cov = res.primary.covariance
                 dg = res.diagnostics
                 rec: dict[str, Any] = {"scene": sid, "stops": stops, "err": e.tolist(),
-                                       "seconds": dg["seconds"]}
+                                       "seconds": dg["seconds"],
+                                       "rough_guess": bool(dg.get("rough_guess_check", {})
+                                                           .get("rough", False))}
                 if cov is not None:
                     rec["cov"] = np.asarray(cov).tolist()
                     rec["tau"] = dg["covariance_inflation"]
@@ -493,7 +500,8 @@ def sim_study(
                 f"{fmt(row['mean_err_sem_mm_deg'])}\n"
                 f"    sigma        {fmt(row['sigma_mm_deg'])}  tau {row['median_tau']}\n"
                 f"    NEES mean {row['mean_nees']:.1f} median {row['median_nees']:.1f} "
-                f"below 12.59 {row['nees_below_12.59']:.0%}  {row['mean_s']:.1f} s/trial",
+                f"below 12.59 {row['nees_below_12.59']:.0%}  {row['mean_s']:.1f} s/trial  "
+                f"rough guess {row['rough_guess_searched']}/{row['trials']}",
                 flush=True,
             )
         if checkpoint is not None:
