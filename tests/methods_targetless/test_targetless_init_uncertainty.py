@@ -162,6 +162,10 @@ def test_default_checks_a_rough_guess_and_searches_it_as_stated(garage, runs) ->
     _, plain, default, _, _ = runs
     check = default.diagnostics["rough_guess_check"]
     assert check["rough"] is True and check["grid_best"] > check["search_best"], check
+    # the best grid rotation: 10 deg about one axis (or combined), from a 10 deg yaw guess
+    assert 9.9 < check["best_grid_rotation_deg"] < 17.4, check
+    assert "looked rough" in default.diagnostics["note"]
+    assert "note" not in plain.diagnostics
     rot, trans = _errors(default.primary.T, garage.truth.primary.T)
     assert rot < 0.1 and trans < 0.01, (rot, trans)
     # the plain search's four candidates, then three raced starts in each of the two stages
@@ -186,6 +190,7 @@ def test_default_keeps_the_plain_result_for_a_good_guess(garage) -> None:  # typ
                         resolve_config(m, {**over, "rough_guess_check": False}), init)
     check = checked.diagnostics["rough_guess_check"]
     assert check["rough"] is False and check["search_best"] >= check["grid_best"], check
+    assert "note" not in checked.diagnostics
     assert "rough_guess_check" not in plain.diagnostics
     assert np.array_equal(checked.primary.T, plain.primary.T)
     assert checked.diagnostics["global_candidates"] == plain.diagnostics["global_candidates"]

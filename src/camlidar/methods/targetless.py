@@ -822,6 +822,11 @@ def calibrate_scan_image(
         rough = {"rough": bool(is_rough),
                  "grid_best": round(top, 6) if np.isfinite(top) else None,
                  "search_best": round(found, 6) if np.isfinite(found) else None}
+        if finite.size:
+            g_best = grid[int(np.argmax(np.where(np.isfinite(grid_scores), grid_scores,
+                                                 -np.inf)))]
+            # the best grid rotation's angle from the guess (1 unit = 0.1 deg)
+            rough["best_grid_rotation_deg"] = round(float(np.linalg.norm(g_best[3:])) / 10, 2)
         if is_rough:
             max_m, max_rad = box_m, box_rad
             search_stages(spread_starts(box, grid, grid_scores), False,
@@ -942,6 +947,14 @@ def calibrate_scan_image(
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
+    if rough is not None and rough["rough"]:
+        diag["note"] = (
+            "the initial guess looked rough: a rotation "
+            f"{rough.get('best_grid_rotation_deg', float('nan')):.1f} deg from it scored above "
+            "the plain search's result, so the extra starts of init_uncertainty=[20, 10] were "
+            "searched too (about twice the time); for a guess rougher than 20 cm / 10 deg per "
+            "axis, state init_uncertainty"
+        )
     guidance = _guidance(jk, len(obs.frames), pairs.frames_without_lines)
     if guidance:
         diag["guidance"] = guidance
