@@ -237,3 +237,18 @@ def test_a_raced_start_that_is_kept_follows_its_path(garage, monkeypatch) -> Non
     assert raced.diagnostics["spread_starts_dropped"] == 0
     assert np.array_equal(raced.primary.T, straight.primary.T)
     assert raced.diagnostics["global_candidates"] == straight.diagnostics["global_candidates"]
+
+
+def test_rough_guess_check_does_not_run_on_few_frames(garage) -> None:  # type: ignore[no-untyped-def]
+    """On 4 frames or fewer the check is skipped (the statistic prefers wrong poses there),
+    so the result is the plain search's, bit for bit, and the diagnostics say why."""
+    m = get_method("mi")
+    obs = garage.observations.subset(frames=[0, 1, 2, 3])
+    init = _rough_guess(garage.truth.primary.T)
+    over = {"covariance": False, "coarse_statistic": "own", "blur_levels_px": [1.0, 0.0]}
+    checked = m.calibrate(obs, resolve_config(m, over), init)
+    plain = m.calibrate(obs, resolve_config(m, {**over, "rough_guess_check": False}), init)
+    assert checked.diagnostics["rough_guess_check"] == {
+        "rough": False, "skipped": "4 frames (runs on more than 4)"}
+    assert np.array_equal(checked.primary.T, plain.primary.T)
+    assert "rough_guess_check" not in plain.diagnostics

@@ -622,9 +622,10 @@ def calibrate_scan_image(
             f"{config['rough_guess_check']!r}"
         )
     # Not stated: the plain search's result may still be checked against a rotation grid
-    # over a tape-measure guess's box.
+    # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
+    # poses, and on KITTI's 2-3-frame sets the extra starts found more of them (README).
     auto = (unc is None and bool(config.get("rough_guess_check", False))
-            and bool(config["global_search"]))
+            and bool(config["global_search"]) and len(obs.frames) > _FEW_FRAMES)
     box = _ROUGH_GUESS_BOX if auto else unc
     # The truth may sit at a corner of the box (sqrt(3) x per axis): the search region
     # keeps a quarter more than that.
@@ -801,6 +802,10 @@ def calibrate_scan_image(
 
     search_stages(spread, True, f"{statistic} search")
     rough: dict[str, Any] | None = None
+    if (unc is None and config.get("rough_guess_check") and config["global_search"]
+            and not auto):
+        rough = {"rough": False,
+                 "skipped": f"{len(obs.frames)} frames (runs on more than {_FEW_FRAMES})"}
     if auto and best is not None:
         # rough_guess_check: the rotation grid of a tape-measure box (_ROUGH_GUESS_BOX),
         # scored as a stated box's grid is (the statistic's coarsest level, at the guess's
