@@ -828,9 +828,8 @@ def calibrate_scan_image(
                  "grid_best": round(top, 6) if np.isfinite(top) else None,
                  "search_best": round(found, 6) if np.isfinite(found) else None}
         if finite.size:
-            g_best = grid[int(np.argmax(np.where(np.isfinite(grid_scores), grid_scores,
-                                                 -np.inf)))]
             # the best grid rotation's angle from the guess (1 unit = 0.1 deg)
+            g_best = grid[int(np.argmax(grid_scores))]
             rough["best_grid_rotation_deg"] = round(float(np.linalg.norm(g_best[3:])) / 10, 2)
         if is_rough:
             max_m, max_rad = box_m, box_rad
