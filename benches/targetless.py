@@ -10,7 +10,7 @@
     python benches/targetless.py [--quick] [--trials N] [--sim-trials N] [--skip-sim]
         [--skip-real] [--sets 0,1] [--variants 0,3] [--scans 5,10] [--stats mi,nid] [--verbose]
         [--streets 10] [--pool-scans 40] [--image-scale 1] [--perturb-cm 10 --perturb-deg 5]
-        [--shuffle] [--option KEY=VALUE ...]
+        [--shuffle] [--start-seed 2024] [--option KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -183,10 +183,11 @@ def real_study(
     perturb: tuple[float, float] = (0.1, 5.0),
     shuffle: bool = False,
     extra: dict[str, Any] | None = None,
+    start_seed: int = 2024,
 ) -> list[dict[str, Any]]:
     """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts
-    (``shuffle``: on :func:`shuffled_clouds` of each set, the same starts; ``extra``: method
-    options set on top of every variant's)."""
+    drawn with ``start_seed`` (``shuffle``: on :func:`shuffled_clouds` of each set, the same
+    starts; ``extra``: method options set on top of every variant's)."""
     dm, ddeg = perturb
     rows = []
     sets = REAL_SETS[:2] if quick else REAL_SETS
@@ -202,7 +203,7 @@ def real_study(
             obs = shuffled_clouds(obs)
             label += " shuffled"
         T_ref = obs.nominal
-        rng = np.random.default_rng(2024)
+        rng = np.random.default_rng(start_seed)
         starts = [
             se3.se3_exp(np.r_[rng.uniform(-dm, dm, 3), np.radians(rng.uniform(-ddeg, ddeg, 3))])
             @ T_ref
@@ -524,6 +525,8 @@ def main() -> int:
     ap.add_argument("--perturb-deg", type=float, default=5.0,
                     help="(b): and +- this many degrees per axis (default 5)")
     ap.add_argument("--verbose", action="store_true", help="print every real-data trial")
+    ap.add_argument("--start-seed", type=int, default=2024,
+                    help="seed of the real-data trials' random starts (b)")
     ap.add_argument("--shuffle", action="store_true",
                     help="(b): shuffle each cloud's points (seeded) and drop its ring indices")
     ap.add_argument("--scans", default=None, help="comma-separated scan counts for (a)")
@@ -562,8 +565,9 @@ def main() -> int:
             variants = [int(v) for v in args.variants.split(",")] if args.variants else None
             out["real"] = real_study(trials, args.quick, sets, variants, args.verbose,
                                      (args.perturb_cm / 100.0, args.perturb_deg),
-                                     args.shuffle, extra)
+                                     args.shuffle, extra, args.start_seed)
             out["perturb_cm_deg"] = [args.perturb_cm, args.perturb_deg]
+            out["start_seed"] = args.start_seed
             if not args.skip_rig_check:
                 out["rig_consistency"] = rig_consistency(2 if args.quick else 5)
         if not args.skip_sim:
