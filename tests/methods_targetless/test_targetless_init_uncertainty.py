@@ -1,5 +1,6 @@
 """Options init_uncertainty (a rough initial guess sizes the global stage), rough_guess_check
-(the default: a rotation grid decides whether the guess is that rough) and min_overlap."""
+(the default: a rotation grid that outscores the plain search's result adds that box's
+starts) and min_overlap."""
 
 from __future__ import annotations
 
