@@ -464,6 +464,14 @@ _RACE_STEP = 2.0
 _ROUGH_GUESS_BOX = (0.20, float(np.radians(10.0)))
 
 
+def _box_bounds(box: tuple[float, float], max_m: float, max_rad: float) -> tuple[float, float]:
+    """The search region (metres, radians from the start) for a guess off by up to ``box``
+    (metres, radians per axis), at least (``max_m``, ``max_rad``): the truth may sit at a
+    corner of the box (sqrt(3) x per axis), and the region keeps a quarter more than that."""
+    return (max(max_m, 1.25 * np.sqrt(3.0) * box[0]),
+            max(max_rad, 1.25 * np.sqrt(3.0) * box[1]))
+
+
 def _spread_starts(grid: F64, scores: F64, count: int = 6) -> list[F64]:
     """The ``count`` best-scoring grid rotations (``_rotation_grid``), at most one per
     neighbourhood: a point within one grid step (every axis; the grid's own spacing) of a
@@ -624,17 +632,11 @@ def calibrate_scan_image(
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
     # poses, and on KITTI's 2-3-frame sets the extra starts found more of them (README).
-    auto = (unc is None and bool(config.get("rough_guess_check", False))
-            and bool(config["global_search"]) and len(obs.frames) > _FEW_FRAMES)
-    box = _ROUGH_GUESS_BOX if auto else unc
-    # The truth may sit at a corner of the box (sqrt(3) x per axis): the search region
-    # keeps a quarter more than that.
-    box_m, box_rad = max_m, max_rad
-    if box is not None:
-        box_m = max(max_m, 1.25 * np.sqrt(3.0) * box[0])
-        box_rad = max(max_rad, 1.25 * np.sqrt(3.0) * box[1])
+    wants_check = (unc is None and bool(config.get("rough_guess_check", False))
+                   and bool(config["global_search"]))
+    auto = wants_check and len(obs.frames) > _FEW_FRAMES
     if unc is not None:
-        max_m, max_rad = box_m, box_rad
+        max_m, max_rad = _box_bounds(unc, max_m, max_rad)
 
     stages = _global_stages(statistic, config)
 
@@ -686,7 +688,6 @@ def calibrate_scan_image(
         )
 
     chart0 = PoseChart(T_start)
-    first_own = ([float(b) for b in config["blur_levels_px"]] or [0.0])[0]
 
     def spread_starts(box: tuple[float, float], grid: F64, grid_scores: F64) -> list[F64]:
         # the guess turned about each axis and the grid's best separate points
@@ -698,7 +699,7 @@ def calibrate_scan_image(
         # A rotation grid over the stated box, scored by this statistic at its coarsest
         # level at the guess's translation; its best separate points start every stage.
         grid = _rotation_grid(unc)
-        grid_scores = chart0.evaluate(cost_at(first_own, T_start, coarse=True), grid)
+        grid_scores = chart0.evaluate(cost_at(levels[0], T_start, coarse=True), grid)
         evals += grid.shape[0]
         spread = spread_starts(unc, grid, grid_scores)
     best: tuple[float, F64] | None = None
@@ -726,13 +727,12 @@ def calibrate_scan_image(
         for k, (global_stat, global_cfg) in enumerate(run_stages):
             n_random = restarts if global_stat == statistic else coarse_restarts
             n_plain = 1 + (k > 0) + n_random if plain_starts else 0
+            blurs = [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]
             if global_stat != statistic and len(run_stages) > 1:
                 # An extra start, not the objective: data the other score cannot use (no
                 # depth edges near the images) skips it, and the diagnostics say so.
                 try:
-                    first_blur = ([float(b) for b in global_cfg["blur_levels_px"]]
-                                  or [0.0])[0]
-                    raw_cost_at(first_blur, T_start, global_stat, global_cfg, coarse=True)
+                    raw_cost_at(blurs[0], T_start, global_stat, global_cfg, coarse=True)
                 except InsufficientDataError as exc:
                     if plain_starts:
                         skipped.append(f"{global_stat} stage skipped: {exc}")
@@ -745,7 +745,6 @@ def calibrate_scan_image(
                 if k > 0 and best is not None:
                     stage_starts.append(best[1])
                 stage_starts += [random_start() for _ in range(n_random)]
-            blurs = [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]
             step0 = float(global_cfg["global_step_cm"])
             # (pose, chart coordinates on the coarsest level or None, start step there) of
             # each start this stage searches
@@ -802,8 +801,7 @@ def calibrate_scan_image(
 
     search_stages(spread, True, f"{statistic} search")
     rough: dict[str, Any] | None = None
-    if (unc is None and config.get("rough_guess_check") and config["global_search"]
-            and not auto):
+    if wants_check and not auto:
         rough = {"rough": False,
                  "skipped": f"{len(obs.frames)} frames (runs on more than {_FEW_FRAMES})"}
     if auto and best is not None:
@@ -814,10 +812,10 @@ def calibrate_scan_image(
         # (from a guess 11-14 deg off on KITTI it was a false peak; a right one outscores
         # every grid point, which misses a sharp peak by up to 1.7 deg per axis), and the
         # stated box's extra starts are searched too.
-        assert box is not None
-        check_cost = _bounded(raw_cost_at(first_own, T_start, coarse=True), T_start, box_m,
+        box_m, box_rad = _box_bounds(_ROUGH_GUESS_BOX, max_m, max_rad)
+        check_cost = _bounded(raw_cost_at(levels[0], T_start, coarse=True), T_start, box_m,
                               box_rad)
-        grid = _rotation_grid(box)
+        grid = _rotation_grid(_ROUGH_GUESS_BOX)
         scores = chart0.evaluate(check_cost, np.vstack([grid, chart0.coords(best[1])]))
         evals += scores.shape[0]
         grid_scores, found = scores[:-1], float(scores[-1])
@@ -833,7 +831,7 @@ def calibrate_scan_image(
             rough["best_grid_rotation_deg"] = round(float(np.linalg.norm(g_best[3:])) / 10, 2)
         if is_rough:
             max_m, max_rad = box_m, box_rad
-            search_stages(spread_starts(box, grid, grid_scores), False,
+            search_stages(spread_starts(_ROUGH_GUESS_BOX, grid, grid_scores), False,
                           f"{statistic} search (rough guess)")
     assert best is not None
     T = best[1]
