@@ -107,9 +107,13 @@ def translation_rotation_sigma(
     extrinsic has no covariance.
     """
     held = e.held_covariance()
-    if held is None:
-        return None
-    cov = held[0]
+    return None if held is None else _sigma_of(e, held[0])
+
+
+def _sigma_of(
+    e: Extrinsic, cov: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`translation_rotation_sigma` from ``e``'s held (6, 6) covariance ``cov``."""
     J = np.hstack([np.eye(3), -se3.hat(e.t)])
     cov_t = J @ cov @ J.T
     sig_t = np.sqrt(np.clip(np.diag(cov_t), 0.0, None))
@@ -119,8 +123,8 @@ def translation_rotation_sigma(
 
 def _extrinsic_section(e: Extrinsic) -> str:
     x = e.xyz_rpy()
-    sig = translation_rotation_sigma(e)
-    held_cov = e.held_covariance()
+    held_cov = e.held_covariance()  # one eigen-decomposition for the sigmas and the count
+    sig = None if held_cov is None else _sigma_of(e, held_cov[0])
     held = 0 if held_cov is None else held_cov[1]
     rows = []
     for k, axis in enumerate("xyz"):
