@@ -22,7 +22,7 @@ import os
 import platform
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +174,11 @@ def shuffled_clouds(obs: Any, seed: int = 0) -> Any:
     return dataclasses.replace(obs, frames=tuple(frames))
 
 
+def rough_guess_searched(diagnostics: Mapping[str, Any]) -> bool:
+    """Whether the method's rough-guess check searched the extra starts of a rough guess."""
+    return bool(diagnostics.get("rough_guess_check", {}).get("rough", False))
+
+
 def real_study(
     trials: int,
     quick: bool,
@@ -244,7 +249,7 @@ def real_study(
                         f"{secs[-1]:.1f} s  final {res.diagnostics['cost']:.5f}  {cands}",
                         flush=True,
                     )
-                rough += int(bool(res.diagnostics.get("rough_guess_check", {}).get("rough")))
+                rough += int(rough_guess_searched(res.diagnostics))
                 if res.primary.covariance is not None:
                     sig = res.primary.sigma()
                 grid = str(res.diagnostics.get("reflectivity_grid", ""))
@@ -467,8 +472,7 @@ def sim_study(
                 dg = res.diagnostics
                 rec: dict[str, Any] = {"scene": sid, "stops": stops, "err": e.tolist(),
                                        "seconds": dg["seconds"],
-                                       "rough_guess": bool(dg.get("rough_guess_check", {})
-                                                           .get("rough", False))}
+                                       "rough_guess": rough_guess_searched(dg)}
                 if cov is not None:
                     rec["cov"] = np.asarray(cov).tolist()
                     rec["tau"] = dg["covariance_inflation"]
