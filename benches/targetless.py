@@ -139,6 +139,11 @@ def _err(T: np.ndarray, T_ref: np.ndarray) -> tuple[float, float, np.ndarray]:
     )
 
 
+def _cm_deg(xi: np.ndarray) -> list[float]:
+    """A left perturbation (rho m, phi rad) as [cm x3, deg x3], for the JSON."""
+    return [float(v) for v in np.r_[xi[:3] * 100, np.degrees(xi[3:])]]
+
+
 def reference_peak(obs: Any, stat: str, cfg: dict[str, Any]) -> tuple[Any, float]:
     """The statistic at its finest level (no visibility mask) and its peak next to the
     reference: a 2 cm-step compass search from the KITTI reference. A trial off the
@@ -189,10 +194,12 @@ def real_study(
     shuffle: bool = False,
     extra: dict[str, Any] | None = None,
     start_seed: int = 2024,
+    data_options: dict[str, str] | None = None,
 ) -> list[dict[str, Any]]:
     """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts
     drawn with ``start_seed`` (``shuffle``: on :func:`shuffled_clouds` of each set, the same
-    starts; ``extra``: method options set on top of every variant's)."""
+    starts; ``extra``: method options set on top of every variant's; ``data_options``: reader
+    options set on top of every set's, e.g. other frames or cameras of the same drive)."""
     dm, ddeg = perturb
     rows = []
     sets = REAL_SETS[:2] if quick else REAL_SETS
@@ -203,6 +210,9 @@ def real_study(
         if not (DATA / folder).is_dir():
             print(f"skip {label}: {DATA / folder} missing")
             continue
+        if data_options:
+            opts = {**opts, **data_options}
+            label += " [" + " ".join(f"{k}={v}" for k, v in data_options.items()) + "]"
         obs = reader(DATA / folder, opts)
         if shuffle:
             obs = shuffled_clouds(obs)
@@ -265,13 +275,10 @@ def real_study(
                 "within_0.2deg_3cm": float(np.sum((rot < 0.2) & (tr < 0.03)) / trials),
                 "median_rot_deg": float(np.median(rot)),
                 "median_trans_cm": float(np.median(tr) * 100),
-                "median_abs_axis_cm_deg": [
-                    float(v)
-                    for v in np.r_[
-                        np.median(np.abs(axes[:, :3]), 0) * 100,
-                        np.degrees(np.median(np.abs(axes[:, 3:]), 0)),
-                    ]
-                ],
+                "median_abs_axis_cm_deg": _cm_deg(np.median(np.abs(axes), 0)),
+                # signed: a shared offset of every trial from the reference shows here
+                "median_axis_cm_deg": _cm_deg(np.median(axes, 0)),
+                "trial_errors_cm_deg": [_cm_deg(a) for a in axes] if errs else [],
                 "mean_s": float(np.mean(secs)) if secs else float("nan"),
                 "mean_cpu_s": float(np.mean(cpu)) if cpu else float("nan"),
                 "reference_peak_score": ref_peak,
@@ -542,6 +549,9 @@ def main() -> int:
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a method option on top of the defaults (every variant, both studies); "
                          "VALUE in JSON, e.g. init_uncertainty=[20,10]; repeatable")
+    ap.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="(b): a reader option on top of each set's, e.g. frames=1:21:2 or "
+                         "cameras=3 (the calibrate command's --data-option); repeatable")
     ap.add_argument("--out", default="targetless.json", help="JSON file name in benches/out")
     args = ap.parse_args()
     extra: dict[str, Any] = {}
@@ -554,6 +564,12 @@ def main() -> int:
         except json.JSONDecodeError:
             ap.error(f"--option {key}: VALUE must be JSON (a number, true/false, a list), "
                      f"got {value!r}")
+    data_options: dict[str, str] = {}
+    for item in args.data_option:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            ap.error(f"--data-option: expected KEY=VALUE, got {item!r}")
+        data_options[key] = value
     trials = args.trials or (6 if args.quick else 20)
     sim_trials = args.sim_trials or (3 if args.quick else 20)
     print("command: python benches/targetless.py " + " ".join(sys.argv[1:]))
@@ -569,7 +585,8 @@ def main() -> int:
             variants = [int(v) for v in args.variants.split(",")] if args.variants else None
             out["real"] = real_study(trials, args.quick, sets, variants, args.verbose,
                                      (args.perturb_cm / 100.0, args.perturb_deg),
-                                     args.shuffle, extra, args.start_seed)
+                                     args.shuffle, extra, args.start_seed, data_options)
+            out["data_options"] = data_options
             out["perturb_cm_deg"] = [args.perturb_cm, args.perturb_deg]
             out["start_seed"] = args.start_seed
             if not args.skip_rig_check:
