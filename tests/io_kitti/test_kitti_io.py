@@ -90,6 +90,17 @@ def test_raw_calib_inside_drive_and_in_parent(shared_data: Path, tmp_path: Path)
         read_kitti_raw(drive)
 
 
+def test_max_frames_spreads_over_the_selection(shared_data: Path) -> None:
+    # Drive 0005 holds every 7th frame of the drive: 22 frames, stems 0, 7, ..., 147.
+    obs = read_kitti_raw(shared_data / RAW5, {"max_frames": 10})
+    stems = [int(f.label) for f in obs.frames]
+    assert stems == [7 * i for i in (0, 2, 5, 7, 9, 12, 14, 16, 19, 21)]
+    picked = read_kitti_raw(shared_data / RAW5, {"frames": "4:10", "max_frames": 2})
+    assert [int(f.label) for f in picked.frames] == [28, 63]  # first and last of 4..9
+    few = read_kitti_raw(shared_data / RAW5, {"frames": "0:3", "max_frames": 5})
+    assert len(few.frames) == 3  # fewer selected than allowed: all of them
+
+
 def test_object_reader_and_mixed_days(shared_data: Path) -> None:
     obs = read_kitti_object(shared_data / OBJ, {"frames": "1,2"})
     assert [f.label for f in obs.frames] == ["000001", "000002"]
@@ -141,17 +152,24 @@ def test_bad_options(shared_data: Path) -> None:
 
 def test_deskew_moves_points_by_ego_motion(shared_data: Path) -> None:
     from camlidar.data.sensors import PointCloud
-    from camlidar.io.kitti import deskew_to_image_time
+    from camlidar.io.kitti import deskew_to_trigger
 
-    c = PointCloud(np.array([[10.0, 0.0, 1.0], [0.0, 10.0, 1.0]]))
-    out = deskew_to_image_time(c, 0.01, speed=5.0, yaw_rate=0.0)
-    # Forward point: measured 10 ms before the exposure, the car then moved 5 cm closer.
-    assert np.allclose(out.xyz[0], [9.95, 0.0, 1.0])
-    # Left point (azimuth +90 deg): measured 25 ms after the forward instant, 15 ms after
-    # the exposure, so it is moved back to where it was 7.5 cm further ahead.
-    assert np.allclose(out.xyz[1], [0.075, 10.0, 1.0])
-    assert np.array_equal(deskew_to_image_time(c, 0.01, 0.0, 0.0).xyz, c.xyz)
+    c = PointCloud(np.array([[10.0, 0.0, 1.0], [0.0, 10.0, 1.0], [0.0, -10.0, 1.0]]))
+    out = deskew_to_trigger(c, speed=5.0, yaw_rate=0.0)
+    # Forward point: measured at the trigger, stays.
+    assert np.array_equal(out.xyz[0], c.xyz[0])
+    # The sweep is clockwise seen from above: the left point (azimuth +90 deg) was measured
+    # 25 ms before the trigger, when the car was 12.5 cm further back, so at the trigger it
+    # is 12.5 cm further behind; the right one, 25 ms after, 12.5 cm further ahead.
+    assert np.allclose(out.xyz[1], [-0.125, 10.0, 1.0])
+    assert np.allclose(out.xyz[2], [0.125, -10.0, 1.0])
+    # Turning left at 0.2 rad/s: by the trigger the car has turned 0.29 deg further left
+    # than when it saw the left point, which therefore lies that much further right.
+    turn = deskew_to_trigger(c, speed=0.0, yaw_rate=0.2)
+    left_az = np.degrees(np.arctan2(turn.xyz[1, 1], turn.xyz[1, 0]))
+    assert np.isclose(left_az, 90.0 - np.degrees(0.2 * 0.025), atol=1e-9)
+    assert np.array_equal(deskew_to_trigger(c, 0.0, 0.0).xyz, c.xyz)
     obs = read_kitti_raw(shared_data / RAW5, {"frames": "0", "deskew": True})
     raw = read_kitti_raw(shared_data / RAW5, {"frames": "0"})
     shift = np.abs(obs.frames[0].cloud.xyz - raw.frames[0].cloud.xyz).max()
-    assert 0.01 < shift < 1.0  # 3.5 m/s and 0.15 rad/s over up to 60 ms, ranges to ~60 m
+    assert 0.01 < shift < 1.0  # 3.5 m/s and 0.15 rad/s over up to 50 ms, ranges to ~80 m

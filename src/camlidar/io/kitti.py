@@ -19,9 +19,11 @@ Conventions (those of the KITTI devkit, written out):
 
 Reader options: ``frames`` (``"0:5"``, ``"1,3,7"``, a list or an int: indices into the sorted
 frame list), ``cameras`` (``2`` or ``"2,3"``: KITTI camera numbers; default 2),
-``max_frames``, and for raw drives with OXTS ``deskew`` (true: move every point to where it
-was at the image's exposure, from the OXTS speed and yaw rate and the point's azimuth; the
-car moves 3-6 cm between the lidar facing forward and the exposure in drive 0005). The
+``max_frames`` (at most this many of the selected frames, evenly spread over them, the first
+and last included), and for raw drives with OXTS ``deskew`` (true: move every point to where it
+was when the lidar faced forward, the instant KITTI triggers the cameras, from the OXTS speed
+and yaw rate and the point's azimuth; the scan's sides, 90 degrees off, are 25 ms from that
+instant, 8-14 cm of travel at drive 0005's 3.1-5.8 m/s). The
 calibration file's extrinsic is returned as ``nominal`` (the search start
 when no initial guess is given, and the reference for benchmarks).
 """
@@ -47,7 +49,7 @@ from camlidar.io.image_file import read_image
 __all__ = [
     "KittiCalibration",
     "T_cam_velo_from_projection",
-    "deskew_to_image_time",
+    "deskew_to_trigger",
     "find_raw_drive",
     "kitti_object_split",
     "parse_calib_text",
@@ -335,7 +337,12 @@ def _select(
         m = options["max_frames"]
         if isinstance(m, bool) or not isinstance(m, int) or m < 1:
             raise InputFormatError(f"option max_frames: expected a positive integer, got {m!r}")
-        frames = frames[:m]
+        if m < len(frames):
+            # Spread over the selection, first and last kept: views that differ fix the
+            # extrinsic better than as many consecutive ones (README: ten frames from one
+            # half of drive 0005 3-10 of 10 trials within 0.5 deg / 5 cm, ten spread over
+            # the whole drive 9-10).
+            frames = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, m).round()]
     if not frames:
         raise InputFormatError("option frames: selects no frame")
     cam_opt = options.get("cameras", options.get("camera", 2))
@@ -442,9 +449,6 @@ def read_kitti_raw(
     calib = read_raw_calibration(drive)
     sizes = dict(calib.sizes)
     deskew = bool(options.get("deskew", False))
-    if deskew:
-        t_velo = _stamps(drive / "velodyne_points" / "timestamps.txt")
-        t_img = _stamps(drive / f"image_0{cams[0]}" / "timestamps.txt")
     out_frames = []
     for k in frames:
         stem = bins[k].stem
@@ -458,33 +462,13 @@ def read_kitti_raw(
             images.append(img)
         cloud = read_velodyne_bin(bins[k])
         if deskew:
-            n = int(stem)
-            if n >= min(len(t_velo), len(t_img)):
-                raise InputFormatError(f"{drive}: no timestamps for frame {stem}")
-            speed, yaw_rate = _oxts_motion(drive, n)
-            cloud = deskew_to_image_time(cloud, t_img[n] - t_velo[n], speed, yaw_rate)
+            speed, yaw_rate = _oxts_motion(drive, int(stem))
+            cloud = deskew_to_trigger(cloud, speed, yaw_rate)
         out_frames.append(ScanImageFrame(cloud, tuple(images), stem))
     cameras, T_cam_rig, T0 = _rig(calib, cams, sizes)
     return ScanImageObservations(
         cameras, T_cam_rig, tuple(out_frames), "lidar", T0, "KITTI calibration file"
     )
-
-
-def _stamps(path: Path) -> list[float]:
-    """Seconds of a KITTI ``timestamps.txt`` (``YYYY-MM-DD HH:MM:SS.fffffffff`` per line)."""
-    out = []
-    for line in path.read_text(encoding="utf-8").splitlines():
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            day, clock = line.split()
-            h, m, sec = clock.split(":")
-            del day  # one day per drive; seconds of the day suffice for differences
-            out.append(int(h) * 3600.0 + int(m) * 60.0 + float(sec))
-        except ValueError:
-            raise InputFormatError(f"{path}: bad timestamp line {line!r}") from None
-    return out
 
 
 def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:
@@ -499,20 +483,25 @@ def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:
     return v[8], v[19]
 
 
-def deskew_to_image_time(
-    cloud: PointCloud, dt_image: float, speed: float, yaw_rate: float, revolution_s: float = 0.1
+def deskew_to_trigger(
+    cloud: PointCloud, speed: float, yaw_rate: float, revolution_s: float = 0.1
 ) -> PointCloud:
-    """Points as a lidar at the image's exposure time would have measured them.
+    """Points as the lidar would have measured them all at once when it faced forward.
 
-    KITTI raw 'sync' scans are not motion compensated, and the camera fires ``dt_image``
-    (about 10 ms) after the lidar faces forward. Each point of azimuth ``a`` (rad, 0 forward,
-    growing along the sweep) was measured ``a / 2pi * revolution_s`` after the forward
-    instant; with planar motion at ``speed`` along lidar x and ``yaw_rate`` about z, a static
-    point seen at time t sits at ``Rz(-w dt) (p - [v dt, 0, 0])`` at time t + dt.
+    KITTI raw 'sync' scans are not motion compensated, and the cameras are triggered when the
+    lidar faces forward (``velodyne_points/timestamps.txt``; the images' own stamps come about
+    10 ms later and are not the exposure: deskewing to them moved the fitted extrinsic 4-8 cm
+    along the optical axis, README). The HDL-64E sweeps clockwise seen from above, from the
+    back through the left: a point of azimuth ``a`` (rad, ``atan2(y, x)``, 0 forward, left
+    positive) was measured ``a / 2pi * revolution_s`` before the forward instant. With planar
+    motion at ``speed`` (m/s) along lidar x and ``yaw_rate`` (rad/s) about z, a static point
+    seen at time t sits at ``Rz(-w dt) (p - [v dt, 0, 0])`` at time t + dt. Without it, a
+    turn scales the scan's azimuths by ``1 + yaw_rate * revolution_s / 2pi``, which the
+    extrinsic mimics with a shift along the optical axis: 4-6 cm of opposite sign in the
+    left and the right turn of drive 0005 (README).
     """
     xyz = cloud.xyz
-    az = np.arctan2(xyz[:, 1], xyz[:, 0])
-    dt = dt_image - az / (2.0 * np.pi) * revolution_s
+    dt = np.arctan2(xyz[:, 1], xyz[:, 0]) / (2.0 * np.pi) * revolution_s
     x = xyz[:, 0] - speed * dt
     ang = -yaw_rate * dt
     c, s = np.cos(ang), np.sin(ang)
