@@ -33,6 +33,12 @@ def test_guidance_lines() -> None:
     assert len(few) == 1 and few[0].startswith("only 3 frame(s)")
     assert "frame_jackknife=true (3 more runs)" in few[0]
     assert "frame_jackknife" not in _guidance(None, 1, 0)[0]  # nothing to leave out
+    # 5-6 frames: the milder line, also naming the check; 7 and more: none
+    for n in (5, 6):
+        (line,) = _guidance(None, n, 0)
+        assert line.startswith(f"{n} frames: with fewer than 7")
+        assert f"frame_jackknife=true ({n} more runs)" in line
+    assert _guidance(None, 7, 0) == []
     # frames that agree (10-frame KITTI-like spread): no line, also with few frames
     agree = _jk([[10, -20, 5, 0.1, -0.05, 0.02], [-15, 10, 0, -0.1, 0.05, 0.0],
                  [5, 10, -5, 0.0, 0.0, -0.02]])

@@ -357,6 +357,9 @@ _JACKKNIFE_DISAGREES = (0.5, 100.0)
 # Data of at most this many frames get a warning unless a jackknife found them agreeing
 # (KITTI, README: 0 of 10 trials within 0.5 deg / 5 cm on 2-3 frames, 10 of 10 on 10).
 _FEW_FRAMES = 4
+# Below this many frames a milder advice line (KITTI drive 0005, README: frames spread over
+# its 14 s, 5 of them 7-8 of 10 trials within 0.5 deg / 5 cm, 7 of them 9-10, 10 of them 9-10).
+_ENOUGH_FRAMES = 7
 
 
 def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
@@ -382,6 +385,11 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
             f"only {n_frames} frame(s): with so few the statistics often prefer a wrong pose "
             "that the reported covariance cannot show; calibrate on 10 or more frames of "
             f"varied scenes{check}")
+    elif jk is None and n_frames < _ENOUGH_FRAMES:
+        out.append(
+            f"{n_frames} frames: with fewer than {_ENOUGH_FRAMES} the result is more often off "
+            "by more than the reported covariance; calibrate on 10 or more frames spread over "
+            f"the recording, or check it with frame_jackknife=true ({n_frames} more runs)")
     if frames_without_lines:
         # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
         # within 0.2 deg / 3 cm than the same sweeps in firing order.
