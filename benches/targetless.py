@@ -30,10 +30,11 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from _shared_data import DATA
+from camlidar.cli.options import parse_key_values
 from camlidar.costs.scan_image_cost import prepare_pairs
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
-from camlidar.errors import CalibrationError
+from camlidar.errors import CalibrationError, InputFormatError
 from camlidar.geometry import se3
 from camlidar.io.kitti import read_kitti_object, read_kitti_raw
 from camlidar.methods.targetless import (
@@ -194,7 +195,7 @@ def real_study(
     shuffle: bool = False,
     extra: dict[str, Any] | None = None,
     start_seed: int = 2024,
-    data_options: dict[str, str] | None = None,
+    data_options: dict[str, Any] | None = None,
 ) -> list[dict[str, Any]]:
     """(b): per set and variant, trials from uniform +-perturb[0] m / +-perturb[1] deg starts
     drawn with ``start_seed`` (``shuffle``: on :func:`shuffled_clouds` of each set, the same
@@ -564,12 +565,10 @@ def main() -> int:
         except json.JSONDecodeError:
             ap.error(f"--option {key}: VALUE must be JSON (a number, true/false, a list), "
                      f"got {value!r}")
-    data_options: dict[str, str] = {}
-    for item in args.data_option:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            ap.error(f"--data-option: expected KEY=VALUE, got {item!r}")
-        data_options[key] = value
+    try:  # read as the calibrate command reads them (YAML scalars, ranges kept as text)
+        data_options = parse_key_values(args.data_option, "--data-option")
+    except InputFormatError as exc:
+        ap.error(str(exc))
     trials = args.trials or (6 if args.quick else 20)
     sim_trials = args.sim_trials or (3 if args.quick else 20)
     print("command: python benches/targetless.py " + " ".join(sys.argv[1:]))
