@@ -998,8 +998,8 @@ _SUMMARIES = {
 # Measured: README (targetless figures; the simulator's textures, KITTI drive 0005).
 _EDGE_DEMO_NOTE = (
     "the simulator's noise textures put strong image gradients everywhere, which mislead the "
-    "edge score; on real streets (KITTI drive 0005, 10 frames) it ends within 0.5 deg / 5 cm "
-    "in 9-10 of 10 trials"
+    "edge score; on real streets (KITTI drive 0005, 10 frames spread over the drive) it ends "
+    "within 0.5 deg / 5 cm in 9-10 of 10 trials"
 )
 
 for _name in ("mi", "chi2", "nid", "edge"):
