@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image, PointCloud
+from camlidar.data.sweep_motion import deskew_to_forward
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
@@ -49,7 +50,6 @@ from camlidar.io.image_file import read_image
 __all__ = [
     "KittiCalibration",
     "T_cam_velo_from_projection",
-    "deskew_to_trigger",
     "find_raw_drive",
     "kitti_object_split",
     "parse_calib_text",
@@ -462,8 +462,12 @@ def read_kitti_raw(
             images.append(img)
         cloud = read_velodyne_bin(bins[k])
         if deskew:
+            # KITTI triggers the cameras when the lidar faces forward; the images' own stamps
+            # come about 10 ms later and are not the exposure (deskewing to them moved the
+            # fitted extrinsic 4-8 cm along the optical axis, README). The HDL-64E sweeps
+            # clockwise seen from above.
             speed, yaw_rate = _oxts_motion(drive, int(stem))
-            cloud = deskew_to_trigger(cloud, speed, yaw_rate)
+            cloud = deskew_to_forward(cloud, speed, yaw_rate, clockwise=True)
         out_frames.append(ScanImageFrame(cloud, tuple(images), stem))
     cameras, T_cam_rig, T0 = _rig(calib, cams, sizes)
     return ScanImageObservations(
@@ -481,32 +485,6 @@ def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:
     if len(v) < 20:
         raise InputFormatError(f"{p}: OXTS record has {len(v)} fields, expected 30")
     return v[8], v[19]
-
-
-def deskew_to_trigger(
-    cloud: PointCloud, speed: float, yaw_rate: float, revolution_s: float = 0.1
-) -> PointCloud:
-    """Points as the lidar would have measured them all at once when it faced forward.
-
-    KITTI raw 'sync' scans are not motion compensated, and the cameras are triggered when the
-    lidar faces forward (``velodyne_points/timestamps.txt``; the images' own stamps come about
-    10 ms later and are not the exposure: deskewing to them moved the fitted extrinsic 4-8 cm
-    along the optical axis, README). The HDL-64E sweeps clockwise seen from above, from the
-    back through the left: a point of azimuth ``a`` (rad, ``atan2(y, x)``, 0 forward, left
-    positive) was measured ``a / 2pi * revolution_s`` before the forward instant. With planar
-    motion at ``speed`` (m/s) along lidar x and ``yaw_rate`` (rad/s) about z, a static point
-    seen at time t sits at ``Rz(-w dt) (p - [v dt, 0, 0])`` at time t + dt. Without it, a
-    turn scales the scan's azimuths by ``1 + yaw_rate * revolution_s / 2pi``, which the
-    extrinsic mimics with a shift along the optical axis: 4-6 cm of opposite sign in the
-    left and the right turn of drive 0005 (README).
-    """
-    xyz = cloud.xyz
-    dt = np.arctan2(xyz[:, 1], xyz[:, 0]) / (2.0 * np.pi) * revolution_s
-    x = xyz[:, 0] - speed * dt
-    ang = -yaw_rate * dt
-    c, s = np.cos(ang), np.sin(ang)
-    out = np.column_stack([c * x - s * xyz[:, 1], s * x + c * xyz[:, 1], xyz[:, 2]])
-    return PointCloud(out, cloud.intensity, cloud.ring, cloud.time, cloud.stamp, cloud.frame)
 
 
 def _detect_object(p: Path) -> bool:
