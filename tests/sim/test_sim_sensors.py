@@ -288,3 +288,26 @@ def test_draw_spinning_lidar_redraws_only_the_noise() -> None:
     assert not np.array_equal(a.observations.nominal, c.observations.nominal)
     with pytest.raises(InputFormatError):
         draw_spinning_lidar(sc, 0, frames=[3])
+
+
+def test_moving_spinning_lidar_faces_forward_at_the_stop() -> None:
+    from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+    kw = dict(scene="garage", n_scans=1, width=64, height=24)
+    still = simulate_spinning_lidar(3, **kw)  # type: ignore[arg-type]
+    moving = simulate_spinning_lidar(3, speed=5.0, yaw_rate=0.3, **kw)  # type: ignore[arg-type]
+    a, b = still.observations.frames[0].cloud, moving.observations.frames[0].cloud
+    # The sweep starts and ends behind the car: it faces forward half a revolution in.
+    az = np.degrees(np.arctan2(b.xyz[:, 1], b.xyz[:, 0]))
+    assert abs(az[0]) > 170.0 and abs(az[-1]) > 170.0
+    mid = np.argmin(np.abs(b.time - (b.stamp + 0.05)))
+    assert abs(az[mid]) < 1.0
+    assert moving.observations.frames[0].images[0].stamp == pytest.approx(0.05)
+    # Forward, fired at the stop's pose, the two sweeps see the same walls.
+    def rng_of(c: PointCloud, lo: float, hi: float) -> float:
+        deg = np.degrees(np.arctan2(c.xyz[:, 1], c.xyz[:, 0]))
+        sel = (np.abs(deg) >= lo) & (np.abs(deg) <= hi) & (np.abs(c.xyz[:, 2]) < 0.5)
+        return float(np.median(np.linalg.norm(c.xyz[sel, :2], axis=1)))
+    assert rng_of(a, 0, 2) == pytest.approx(rng_of(b, 0, 2), abs=0.01)
+    with pytest.raises(InputFormatError, match="finite"):
+        simulate_spinning_lidar(0, speed=float("nan"))

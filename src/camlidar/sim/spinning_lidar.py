@@ -9,6 +9,14 @@ small seeded rotation so it is not axis-aligned; the data's *nominal* extrinsic 
 a calibration without ``--init``) is the truth perturbed by ``init_error_cm`` /
 ``init_error_deg`` in random directions.
 
+By default each stop's sweep is a snapshot from the stop's pose. With ``speed`` or
+``yaw_rate`` the car moves through the sweep instead (planar, constant over one revolution):
+each firing is cast from its own pose and reported in the lidar frame of its own time, as a
+driver without motion compensation does. The sweep then starts and ends behind the car and
+faces forward at the stop's pose, where the images are rendered (as KITTI triggers its
+cameras); it runs anticlockwise seen from above (the HDL-64E's runs clockwise), so
+:func:`~camlidar.data.sweep_motion.deskew_to_forward` undoes it with ``clockwise=False``.
+
 Monte-Carlo studies that need many noise draws of one drive use
 :func:`spinning_lidar_scene` (ray cast once: the street, the stops and the truth of
 ``simulate_spinning_lidar(seed)``) and :func:`draw_spinning_lidar` (the sensor noise, the
@@ -27,7 +35,8 @@ from numpy.typing import NDArray
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
-from camlidar.data.sensors import Image
+from camlidar.data.sensors import Image, PointCloud
+from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
@@ -196,16 +205,28 @@ def simulate_spinning_lidar(
     init_error_cm: float = 5.0,
     init_error_deg: float = 2.0,
     supersample: int = 2,
+    speed: float = 0.0,
+    yaw_rate: float = 0.0,
 ) -> SimulatedDataset:
-    """Simulate ``n_scans`` scan–image pairs; see the module docstring."""
+    """Simulate ``n_scans`` scan–image pairs; see the module docstring (``speed`` m/s along
+    the lidar's x and ``yaw_rate`` rad/s, left positive: the car's motion through each
+    sweep)."""
     _check_options(scene, n_scans, cameras)
+    if not (np.isfinite(speed) and np.isfinite(yaw_rate)):
+        raise InputFormatError(f"speed, yaw_rate: expected finite, got {speed}, {yaw_rate}")
+    moving = speed != 0.0 or yaw_rate != 0.0
     rng = np.random.default_rng(seed)
     rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
                reflectivity_noise, response)
     frames = []
     for k in range(n_scans):
         T_world_lidar = _stop_pose(rng, scene, k, n_scans, rig.z_lidar)
-        cloud = rig.model.scan(rig.world, T_world_lidar, rng, stamp=0.1 * k)
+        stamp = 0.1 * k
+        if moving:
+            cloud = _moving_sweep(rig, T_world_lidar, float(speed), float(yaw_rate), rng, stamp)
+            stamp += 0.5 * rig.model.revolution_s  # the images: when the lidar faces forward
+        else:
+            cloud = rig.model.scan(rig.world, T_world_lidar, rng, stamp=stamp)
         light = np.r_[rng.normal(0, 0.5, 2), 1.0]
         images = []
         for c, cam in enumerate(rig.cams):
@@ -219,13 +240,34 @@ def simulate_spinning_lidar(
                 supersample=int(supersample),
                 light_dir_world=light,
                 ambient=_AMBIENT,
-                stamp=0.1 * k,
+                stamp=stamp,
             )
             images.append(img)
         frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}"))
     nominal = _nominal(rng, rig.T_cam0_lidar, init_error_cm, init_error_deg)
     meta = _meta(seed, scene, n_scans, cameras, lidar)
+    if moving:
+        meta.update(speed=float(speed), yaw_rate=float(yaw_rate))
     return _dataset(rig, frames, nominal, meta)
+
+
+def _moving_sweep(rig: _Rig, T_world_lidar: F64, speed: float, yaw_rate: float,
+                  rng: np.random.Generator, stamp: float) -> PointCloud:
+    """One revolution while the car moves (module docstring): the lidar faces forward at
+    ``T_world_lidar`` half a revolution after ``stamp``; points in the lidar frame of their
+    firing time."""
+    rev = rig.model.revolution_s
+    t_forward = stamp + 0.5 * rev
+    t = np.linspace(stamp - 0.01, stamp + rev + 0.01, 61)  # covers the sweep; planar motion
+    poses = np.array([
+        T_world_lidar @ se3.transform_from_xyz_rpy([speed * d, 0.0, 0.0, 0.0, 0.0, yaw_rate * d])
+        for d in t - t_forward
+    ])
+    # The sensor mounted turned half round: its sweep, which starts at its own azimuth 0,
+    # starts behind the car; its points are turned back into the lidar frame.
+    R_half = se3.transform_from_xyz_rpy([0.0, 0.0, 0.0, 0.0, 0.0, np.pi])
+    c = rig.model.scan_moving(rig.world, Trajectory(t, poses), R_half, rng, stamp=stamp)
+    return PointCloud(c.xyz @ R_half[:3, :3].T, c.intensity, c.ring, c.time, c.stamp, c.frame)
 
 
 @dataclass(frozen=True, eq=False)
@@ -384,6 +426,8 @@ register_scenario(
             Option("init_error_cm", float, 5.0, "nominal extrinsic translation error"),
             Option("init_error_deg", float, 2.0, "nominal extrinsic rotation error"),
             Option("response", str, "linear", "lidar reflectivity response: linear, nonmonotone"),
+            Option("speed", float, 0.0, "car speed through each sweep, m/s (0: snapshots)"),
+            Option("yaw_rate", float, 0.0, "car turn rate through each sweep, rad/s, left +"),
         ),
         simulate=simulate_spinning_lidar,
         quick={"n_scans": 6, "scene": "garage", "width": 414, "height": 125},
