@@ -960,7 +960,7 @@ def calibrate_scan_image(
     if rough is not None and rough["rough"]:
         diag["note"] = (
             "the initial guess looked rough: a rotation "
-            f"{rough.get('best_grid_rotation_deg', float('nan')):.1f} deg from it scored above "
+            f"{rough['best_grid_rotation_deg']:.1f} deg from it scored above "
             "the plain search's result, so the extra starts of init_uncertainty=[20, 10] were "
             "searched too (about twice the time); for a guess rougher than 20 cm / 10 deg per "
             "axis, state init_uncertainty"
