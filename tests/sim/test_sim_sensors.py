@@ -304,10 +304,11 @@ def test_moving_spinning_lidar_faces_forward_at_the_stop() -> None:
     assert abs(az[mid]) < 1.0
     assert moving.observations.frames[0].images[0].stamp == pytest.approx(0.05)
     # Forward, fired at the stop's pose, the two sweeps see the same walls.
-    def rng_of(c: PointCloud, lo: float, hi: float) -> float:
+    def forward_range(c: PointCloud) -> float:
+        """Median horizontal range of the points within 2 deg of forward, |z| < 0.5 m."""
         deg = np.degrees(np.arctan2(c.xyz[:, 1], c.xyz[:, 0]))
-        sel = (np.abs(deg) >= lo) & (np.abs(deg) <= hi) & (np.abs(c.xyz[:, 2]) < 0.5)
+        sel = (np.abs(deg) <= 2.0) & (np.abs(c.xyz[:, 2]) < 0.5)
         return float(np.median(np.linalg.norm(c.xyz[sel, :2], axis=1)))
-    assert rng_of(a, 0, 2) == pytest.approx(rng_of(b, 0, 2), abs=0.01)
+    assert forward_range(a) == pytest.approx(forward_range(b), abs=0.01)
     with pytest.raises(InputFormatError, match="finite"):
         simulate_spinning_lidar(0, speed=float("nan"))
