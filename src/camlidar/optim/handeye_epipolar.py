@@ -64,6 +64,7 @@ __all__ = [
     "mean_epipolar_distance",
     "refine_fiducial_motion",
     "symmetric_epipolar",
+    "symmetric_epipolar_stack",
 ]
 
 Array = NDArray[np.float64]
@@ -123,20 +124,36 @@ def _camera_motion(X: Array, B: Array) -> Array:
 
 def symmetric_epipolar(A_cam: Array, pair: EpipolarPair, focal: float) -> Array:
     """(2N,) signed symmetric epipolar distances (eq. 15) in pixels for motion ``A = T_c_c'``."""
-    T = se3.inverse(A_cam)  # [R, t] maps points of the first camera into the second
+    return symmetric_epipolar_stack(np.asarray(A_cam, dtype=np.float64)[None], pair, focal)[0]
+
+
+def symmetric_epipolar_stack(A_cams: Array, pair: EpipolarPair, focal: float) -> Array:
+    """(K, 2N) signed symmetric epipolar distances in pixels for K motions ``A_cams`` (K, 4, 4).
+
+    One pass over the pair's points for all K motions: the numerical Jacobian's twelve
+    perturbed motions cost about what one did, where a call per motion was mostly
+    per-call overhead on pairs of tens of points.
+    """
+    A = np.asarray(A_cams, dtype=np.float64)
+    # inverse(A) = [R, t] maps points of the first camera into the second.
+    R = np.swapaxes(A[:, :3, :3], 1, 2)
+    t = -np.einsum("kij,kj->ki", R, A[:, :3, 3])
     # Only the direction of t matters; normalising it keeps a vanishing translation from
     # shrinking E (and with it every distance) towards a false minimum at t = 0.
-    t = T[:3, 3] / max(float(np.linalg.norm(T[:3, 3])), 1e-300)
-    E = se3.hat(t) @ T[:3, :3]
+    t = t / np.maximum(np.linalg.norm(t, axis=1), 1e-300)[:, None]
+    t_hat = np.zeros((A.shape[0], 3, 3))
+    t_hat[:, 0, 1], t_hat[:, 0, 2], t_hat[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
+    t_hat[:, 1, 0], t_hat[:, 2, 0], t_hat[:, 2, 1] = t[:, 2], -t[:, 1], t[:, 0]
+    E = t_hat @ R
     n = pair.x0.shape[0]
     X0 = np.column_stack([pair.x0, np.ones(n)])
     X1 = np.column_stack([pair.x1, np.ones(n)])
-    l1 = X0 @ E.T  # epipolar lines in the second image
-    l0 = X1 @ E  # and in the first
-    num = np.sum(X1 * l1, axis=1)
-    d1 = num / np.maximum(np.hypot(l1[:, 0], l1[:, 1]), 1e-12)
-    d0 = num / np.maximum(np.hypot(l0[:, 0], l0[:, 1]), 1e-12)
-    return focal * np.concatenate([d1, d0])
+    l1 = np.einsum("nj,kij->kni", X0, E)  # epipolar lines in the second image (X0 E^T)
+    l0 = np.einsum("nj,kji->kni", X1, E)  # and in the first (X1 E)
+    num = np.einsum("nj,knj->kn", X1, l1)
+    d1 = num / np.maximum(np.hypot(l1[..., 0], l1[..., 1]), 1e-12)
+    d0 = num / np.maximum(np.hypot(l0[..., 0], l0[..., 1]), 1e-12)
+    return focal * np.concatenate([d1, d0], axis=1)
 
 
 def _span_motion(B: Array, pair: EpipolarPair, j: int) -> Array:
@@ -847,15 +864,15 @@ def joint_discrete(
         SBc = _S[:, None] * Bc
         steps = [motion(j, b[j]) for j in range(M)]
         L = [step_jacobian(j, b[j]) * b_sig[None, :] for j in range(M)]
-        E = [se3.se3_exp(h * e) for e in np.eye(6)]
-        E_m = [se3.se3_exp(-h * e) for e in np.eye(6)]
+        # The motion itself, then its left perturbations by +h and -h along each axis.
+        E_pm = np.stack([np.eye(4)] + [se3.se3_exp(h * e) for e in np.eye(6)]
+                        + [se3.se3_exp(-h * e) for e in np.eye(6)])
         for p, (f0, f1) in enumerate(spans):
             w_p = 1.0 / (sig[p] * root2)
             A = X @ chain(steps, f0, f1) @ X_inv
-            r = symmetric_epipolar(A, pairs[p], focal) * w_p
-            J_A = np.stack([symmetric_epipolar(E[k] @ A, pairs[p], focal)
-                            - symmetric_epipolar(E_m[k] @ A, pairs[p], focal)
-                            for k in range(6)], axis=1) * (w_p / (2 * h))
+            d = symmetric_epipolar_stack(E_pm @ A, pairs[p], focal)
+            r = d[0] * w_p
+            J_A = (d[1:7] - d[7:13]).T * (w_p / (2 * h))
             blocks = [J_A @ ((np.eye(6) - se3.adjoint(A)) @ SBc)]
             Pm = np.eye(4)
             for j in range(f0, f1):
