@@ -69,6 +69,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -211,42 +212,65 @@ class DerivativeSampler(Protocol):
         ...
 
 
-def _cubic_weights(t: Array) -> Array:
-    """(N,) fractional offsets -> (N, 4) Keys cubic-convolution weights (a = -1/2, C1)."""
-    t2, t3 = t * t, t * t * t
-    return np.stack([
-        -0.5 * t3 + t2 - 0.5 * t,
-        1.5 * t3 - 2.5 * t2 + 1.0,
-        -1.5 * t3 + 2.0 * t2 + 0.5 * t,
-        0.5 * t3 - 0.5 * t2,
-    ], axis=1)
+@numba.njit(cache=True, nogil=True)
+def _cubic_weights_at(t: float, out: NDArray[np.float64]) -> None:
+    """Keys cubic-convolution weights (a = -1/2, C1) of the fractional offset ``t`` into
+    ``out`` (4,)."""
+    t2 = t * t
+    t3 = t2 * t
+    out[0] = -0.5 * t3 + t2 - 0.5 * t
+    out[1] = 1.5 * t3 - 2.5 * t2 + 1.0
+    out[2] = -1.5 * t3 + 2.0 * t2 + 0.5 * t
+    out[3] = 0.5 * t3 - 0.5 * t2
 
 
-def _sample_stack(stack: NDArray[Any], uv: Array) -> tuple[Array, Mask]:
-    """Cubic-convolution samples of every channel of ``stack`` (C, H, W) at ``uv`` (N, 2).
+@numba.njit(cache=True, nogil=True)
+def _sample_stack_kernel(
+    stack: NDArray[np.float32], channels: NDArray[np.int64], uv: NDArray[np.float64],
+    out: NDArray[np.float64], ok: NDArray[np.bool_],
+) -> None:
+    """Fill ``out`` (N, len(channels)) and ``ok`` (N,); see :func:`_sample_stack`."""
+    _, h, w = stack.shape
+    wu = np.empty(4)
+    wv = np.empty(4)
+    for n in range(uv.shape[0]):
+        u, v = uv[n, 0], uv[n, 1]
+        # NaN fails every comparison and is invalid too.
+        inside = (u >= 1.0) and (u < w - 2.0) and (v >= 1.0) and (v < h - 2.0)
+        ok[n] = inside
+        if not inside:
+            for k in range(channels.size):
+                out[n, k] = 0.0
+            continue
+        iu = int(np.floor(u))
+        iv = int(np.floor(v))
+        _cubic_weights_at(u - iu, wu)
+        _cubic_weights_at(v - iv, wv)
+        for k in range(channels.size):
+            img = stack[channels[k]]
+            s = 0.0
+            for j in range(4):
+                acc = 0.0
+                for i in range(4):
+                    acc += wu[i] * img[iv + j - 1, iu + i - 1]
+                s += wv[j] * acc
+            out[n, k] = s
 
-    Returns ``((N, C) values, valid (N,))``; points within 2 px of the border are invalid
-    (their value is 0).
+
+def _sample_stack(
+    stack: NDArray[np.float32], channels: tuple[int, ...], uv: Array
+) -> tuple[Array, Mask]:
+    """Cubic-convolution samples of the ``channels`` of ``stack`` (C, H, W) at ``uv`` (N, 2).
+
+    Returns ``((N, len(channels)) values, valid (N,))``; points within 2 px of the border
+    (and NaN pixels) are invalid, their value 0. One fused pass over the points: the
+    optimisers call this tens of thousands of times on a few hundred laser points, where
+    numpy's per-tap gathers and temporaries cost several times the arithmetic.
     """
-    c, h, w = stack.shape
-    u, v = uv[:, 0], uv[:, 1]
-    with np.errstate(invalid="ignore"):
-        ok = (u >= 1.0) & (u < w - 2.0) & (v >= 1.0) & (v < h - 2.0)
-    uu = np.where(ok, u, 1.0)
-    vv = np.where(ok, v, 1.0)
-    iu = np.floor(uu).astype(np.int64)
-    iv = np.floor(vv).astype(np.int64)
-    wu = _cubic_weights(uu - iu)
-    wv = _cubic_weights(vv - iv)
-    out = np.zeros((uv.shape[0], c))
-    flat = stack.reshape(c, -1)
-    for j in range(4):
-        row = (iv + j - 1) * w
-        acc = np.zeros((uv.shape[0], c))
-        for i in range(4):
-            acc += wu[:, i:i + 1] * flat[:, row + iu + i - 1].T
-        out += wv[:, j:j + 1] * acc
-    out[~ok] = 0.0
+    uv = np.ascontiguousarray(uv, dtype=np.float64)
+    out = np.empty((uv.shape[0], len(channels)))
+    ok = np.empty(uv.shape[0], dtype=np.bool_)
+    _sample_stack_kernel(stack, np.asarray(channels, dtype=np.int64), uv, out, ok)
     return out, ok
 
 
@@ -289,7 +313,7 @@ class ImageDerivatives:
 
     def sample(self, uv: Array) -> tuple[Array, Mask]:
         """``uv`` (N, 2) pixels -> ``((N, 3) (Ix, Iy, It), valid (N,))``; 2-px border invalid."""
-        return _sample_stack(self.stack[:3], uv)
+        return _sample_stack(self.stack, (0, 1, 2), uv)
 
     def brightness_change(self, uv0: Array, uv1: Array) -> tuple[Array, Mask]:
         """Warped brightness change between the frames at matched pixels.
@@ -301,8 +325,8 @@ class ImageDerivatives:
             ``((N, 3) (gx, gy, S1(uv1) - S0(uv0)), valid (N,))`` with ``(gx, gy)`` the mean of
             the two images' gradients at the matched pixels.
         """
-        a, ok0 = _sample_stack(self.stack[[3, 5, 6]], uv0)
-        b, ok1 = _sample_stack(self.stack[[4, 7, 8]], uv1)
+        a, ok0 = _sample_stack(self.stack, (3, 5, 6), uv0)
+        b, ok1 = _sample_stack(self.stack, (4, 7, 8), uv1)
         out = np.stack([0.5 * (a[:, 1] + b[:, 1]), 0.5 * (a[:, 2] + b[:, 2]), b[:, 0] - a[:, 0]],
                        axis=1)
         return out, ok0 & ok1
