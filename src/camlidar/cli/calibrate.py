@@ -46,6 +46,9 @@ def run(args: argparse.Namespace) -> int:
     for sync in getattr(ds.observations, "sync_reports", ()):
         for line in sync.summary().splitlines():
             print(f"  sync: {line}")
+    deskewed = getattr(ds.observations, "deskew_report", None)
+    if deskewed:
+        print(f"  deskew: {deskewed}")
     if ds.kind not in method.observation_kinds:
         raise InputFormatError(
             f"method {method.name!r} calibrates {', '.join(method.observation_kinds)} data; "

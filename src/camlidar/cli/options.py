@@ -22,9 +22,10 @@ BAG_FLAGS = (
     ("--lidar-topic", "TOPIC", "PointCloud2 (3D lidar) or LaserScan (2D LRF) topic"),
     ("--camera-info-topic", "TOPIC", "CameraInfo topic (default: camera_info beside the "
      "image); comma-separated, one per camera"),
-    ("--odometry-topic", "TOPIC", "nav_msgs/Odometry topic (motion-lrf, pushbroom)"),
+    ("--odometry-topic", "TOPIC", "nav_msgs/Odometry topic (motion-lrf, pushbroom; 3D "
+     "lidar: deskews each sweep to its image's time from the points' own times)"),
     ("--world-frame", "FRAME", "take the trajectory from /tf instead: poses in FRAME of the "
-     "LRF (motion-lrf) or of --base-frame (pushbroom); moving and fixed transforms chained"),
+     "LRF or 3D lidar, or of --base-frame (pushbroom); moving and fixed transforms chained"),
     ("--base-frame", "FRAME", "vehicle frame of a pushbroom trajectory (default base_link)"),
     ("--sync-tolerance", "S", "seconds within which an image and a scan pair up"),
     ("--target", "FILE", "target YAML file (lrf-target methods)"),

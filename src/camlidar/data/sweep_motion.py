@@ -5,6 +5,11 @@ vehicle drives and turns, one revolution (0.1 s at 10 Hz) is therefore not a sna
 turn at ``yaw_rate`` scales the sweep's azimuths by ``1 + yaw_rate * T / 2pi`` (clockwise
 sweep), which a lidar-camera extrinsic mimics with a shift along the camera's optical axis
 (4-6 cm in the turns of KITTI drive 0005; README, "Which frames").
+
+Two ways to undo it: :func:`deskew_to_forward` from a planar speed and yaw rate and each
+point's azimuth (KITTI raw, whose clouds carry no per-point times), and
+:func:`deskew_with_trajectory` from each point's own firing time and the lidar's poses over
+the sweep (ROS bags with odometry or ``/tf``).
 """
 
 from __future__ import annotations
@@ -12,8 +17,15 @@ from __future__ import annotations
 import numpy as np
 
 from camlidar.data.sensors import PointCloud
+from camlidar.data.trajectory import Trajectory
+from camlidar.errors import InputFormatError
+from camlidar.geometry import se3
 
-__all__ = ["deskew_to_forward"]
+__all__ = ["MAX_POSE_GAP_S", "deskew_to_forward", "deskew_with_trajectory"]
+
+# deskew_with_trajectory: the longest time between two poses it interpolates across (2.5
+# revolutions at 10 Hz; odometry runs at 10-100 Hz)
+MAX_POSE_GAP_S = 0.25
 
 
 def deskew_to_forward(
@@ -44,3 +56,53 @@ def deskew_to_forward(
     c, s = np.cos(ang), np.sin(ang)
     out = np.column_stack([c * x - s * xyz[:, 1], s * x + c * xyz[:, 1], xyz[:, 2]])
     return PointCloud(out, cloud.intensity, cloud.ring, cloud.time, cloud.stamp, cloud.frame)
+
+
+def deskew_with_trajectory(cloud: PointCloud, T_world_lidar: Trajectory, t_ref: float,
+                           what: str = "sweep") -> tuple[PointCloud, float]:
+    """Points as the lidar would have measured them all at once at time ``t_ref``.
+
+    ``cloud``: (N, 3) points, each in the lidar frame of its own firing time
+    ``cloud.time`` (N,) (absolute seconds, required). ``T_world_lidar``: poses of the lidar
+    frame (not the vehicle's: compose the mounting first) covering every firing time and
+    ``t_ref``; it is interpolated, never extrapolated. Each point becomes
+    ``T_world_lidar(t_ref)^-1 T_world_lidar(t_i) p_i``, exact for any motion the
+    trajectory resolves (no planar or first-order assumption). ``what`` names the cloud in
+    errors.
+
+    Returns ``(cloud in the lidar frame at t_ref, largest point shift in metres)``; the
+    result's ``stamp`` is ``t_ref`` and its ``time`` is ``None`` (it is a snapshot now).
+    """
+    if cloud.time is None:
+        raise InputFormatError(
+            f"{what}: deskewing needs each point's time, and the cloud has no time field"
+        )
+    times, index = np.unique(cloud.time, return_inverse=True)
+    lo, hi = float(T_world_lidar.stamps[0]), float(T_world_lidar.stamps[-1])
+    first = min(float(times.min(initial=t_ref)), t_ref)
+    last = max(float(times.max(initial=t_ref)), t_ref)
+    if first < lo - 1e-9 or last > hi + 1e-9:
+        raise InputFormatError(
+            f"{what}: its points and image span [{first:.6f}, {last:.6f}] s, outside the "
+            f"trajectory's [{lo:.6f}, {hi:.6f}] s (it is never extrapolated)"
+        )
+    # Interpolating across a gap in the poses (a dropped topic) would deskew with a motion
+    # that was never measured.
+    stamps = T_world_lidar.stamps
+    # the poses bracketing [first, last]: the last at or before it to the first at or after
+    i0 = max(int(np.searchsorted(stamps, first, side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(stamps, last, side="left")), len(stamps) - 1)
+    gap = float(np.max(np.diff(stamps[i0:i1 + 1]), initial=0.0))
+    if gap > MAX_POSE_GAP_S:
+        raise InputFormatError(
+            f"{what}: the trajectory has a gap of {gap:.3f} s across its points' times "
+            f"(at most {MAX_POSE_GAP_S} s between poses is interpolated)"
+        )
+    # One pose per distinct firing time (a spinning lidar fires its lasers together).
+    T_ref_i = np.einsum("ij,njk->nik", se3.inverse(T_world_lidar.interpolate(t_ref)),
+                        T_world_lidar.interpolate(times))
+    R, t = T_ref_i[index, :3, :3], T_ref_i[index, :3, 3]
+    xyz = np.einsum("nij,nj->ni", R, cloud.xyz) + t
+    shift = float(np.max(np.linalg.norm(xyz - cloud.xyz, axis=1))) if len(cloud) else 0.0
+    return (PointCloud(xyz, cloud.intensity, cloud.ring, None, float(t_ref), cloud.frame),
+            shift)

@@ -22,11 +22,16 @@ method's kind). Options (all strings unless noted):
     intrinsics come from it.
 ``odometry_topic``
     ``nav_msgs/Odometry``: poses of the LRF, or of a frame tied to it on ``/tf_static``
-    (motion-lrf); poses of the vehicle base (pushbroom-rig).
+    (motion-lrf); poses of the vehicle base (pushbroom-rig); scan-image: poses of the lidar
+    or of a frame tied to it, with which every sweep is deskewed to its image's time
+    (camera 0's) from its points' own times
+    (:func:`~camlidar.data.sweep_motion.deskew_with_trajectory`) — a turn during the sweep
+    otherwise moves the calibration along the optical axis (README, "Which frames").
 ``world_frame``
     instead of an odometry topic, take the trajectory from ``/tf``: poses in this frame of
-    the LRF (motion-lrf) or of ``base_frame`` (pushbroom-rig), chains of moving and fixed
-    transforms composed (:func:`~camlidar.io.rosbag.read_transform_trajectory`).
+    the LRF (motion-lrf, scan-image: the lidar) or of ``base_frame`` (pushbroom-rig), chains
+    of moving and fixed transforms composed
+    (:func:`~camlidar.io.rosbag.read_transform_trajectory`).
 ``base_frame``
     the vehicle frame of a pushbroom-rig trajectory read from ``/tf`` (default ``base_link``).
 ``trajectory``
@@ -45,7 +50,8 @@ lidar). For scan-image and pushbroom-rig, the camera 0 -> lidar transform on ``/
 (if the bag has one, directly or through the base) becomes the nominal starting point. The
 pairing reports (:class:`~camlidar.data.time_sync.SyncReport`) are kept on the observations so
 callers can print them: ``sync_report`` (the camera-lidar pairing) and ``sync_reports`` (that
-one first, then one per further camera of a rig, paired with camera 0).
+one first, then one per further camera of a rig, paired with camera 0); a deskewed
+scan-image set also carries ``deskew_report``, one line saying what was done.
 """
 
 from __future__ import annotations
@@ -63,6 +69,7 @@ from camlidar.data.pushbroom import PushbroomDrive, PushbroomObservations
 from camlidar.data.rig import CameraRig
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image
+from camlidar.data.sweep_motion import deskew_with_trajectory
 from camlidar.data.time_sync import SyncReport, pair_messages
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
@@ -237,8 +244,21 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
             f"{path}: no sweep has an image from every camera of the rig within {tol} s; "
             "check the camera topics, or raise --sync-tolerance"
         )
+    clouds_kept = [pairs[k][1] for k in keep]
+    deskew = _lidar_trajectory(path, options, lidar_frame, stamp)
+    deskew_note = None
+    if deskew is not None:
+        traj, source = deskew
+        shifts = []
+        for n, k in enumerate(keep):
+            clouds_kept[n], shift = deskew_with_trajectory(
+                clouds_kept[n], traj, pairs[k][0].stamp,
+                f"{path}: topic {lidar_topic!r}: sweep {n} (stamp {pairs[k][1].stamp:.6f} s)")
+            shifts.append(shift)
+        deskew_note = (f"{len(keep)} sweeps deskewed to their images' times with {source} "
+                       f"(points moved by up to {100 * max(shifts):.1f} cm)")
     frames = tuple(
-        ScanImageFrame(pairs[k][1], (pairs[k][0], *(m[k] for m in per_camera)), f"{n:04d}")
+        ScanImageFrame(clouds_kept[n], (pairs[k][0], *(m[k] for m in per_camera)), f"{n:04d}")
         for n, k in enumerate(keep)
     )
     nominal = _static(path, camera.frame, lidar_frame)
@@ -246,11 +266,28 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
         tuple(c for _, c in cams), tuple(T_cam_rig), frames, lidar_frame, nominal,
         f"{path.name} /tf_static" if nominal is not None else "",
     )
+    object.__setattr__(obs, "deskew_report", deskew_note)
     return _with_report(obs, report, reports)
 
 
+def _lidar_trajectory(path: Path, options: Mapping[str, Any], lidar_frame: str,
+                      stamp: Any) -> tuple[Trajectory, str] | None:
+    """scan-image: the lidar's poses for deskewing and where they came from, or ``None``
+    (no ``odometry_topic`` or ``world_frame``: the sweeps are used as recorded)."""
+    kind = "scan-image"
+    odo = _text(options, "odometry_topic", False, kind)
+    if odo is not None:
+        return _odometry(path, odo, lidar_frame, stamp), f"odometry {odo!r}"
+    world = _text(options, "world_frame", False, kind)
+    if world is not None:
+        return (rosbag.read_transform_trajectory(path, world, lidar_frame, stamp=stamp),
+                f"/tf poses in {world!r}")
+    return None
+
+
 def _odometry(path: Path, topic: str, lrf_frame: str | None, stamp: Any) -> Trajectory:
-    """Odometry re-expressed as poses of the LRF frame (via ``/tf_static`` when needed)."""
+    """Odometry re-expressed as poses of the LRF's (or lidar's) frame (via ``/tf_static``
+    when needed)."""
     traj = rosbag.read_odometry(path, topic, stamp=stamp)
     if lrf_frame is None or traj.body == lrf_frame:
         return traj
@@ -408,8 +445,8 @@ def _with_report(obs: Any, report: SyncReport | None,
 
 # Options only some kinds read.
 _KIND_ONLY = {
-    "odometry_topic": ("motion-lrf", "pushbroom-rig"),
-    "world_frame": ("motion-lrf", "pushbroom-rig"),
+    "odometry_topic": ("motion-lrf", "pushbroom-rig", "scan-image"),
+    "world_frame": ("motion-lrf", "pushbroom-rig", "scan-image"),
     "base_frame": ("pushbroom-rig",),
     "trajectory": ("pushbroom-rig",),
     "trajectory_times": ("pushbroom-rig",),
