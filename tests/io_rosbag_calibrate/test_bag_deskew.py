@@ -18,11 +18,11 @@ import pytest
 from bag_calibrate_support import (
     CAM,
     CLOUD,
-    INFO,
     ODOM,
     _hdr,
     _image_msg,
     _info_msg,
+    cam_topics,
     stamp_ns,
 )
 from bag_calibrate_support import _cloud_msg as plain_cloud_msg
@@ -91,23 +91,26 @@ def _cloud_msg(m: Msgs, c: PointCloud) -> Any:
 
 def _write(base: Path, obs: ScanImageObservations, odometry: bool = True,
            times: bool = True, odom_span: float = 0.07, as_tf: bool = False) -> Path:
-    """Camera 0's images, the sweeps, base -> lidar and base -> camera (the nominal) on
-    /tf_static, and the
+    """Every camera's images, the sweeps, base -> lidar and base -> each camera (the
+    nominal and the rig) on /tf_static, and the
     base's odometry at 100 Hz ``odom_span`` s either side of each forward instant (the sweep
     spans 0.05 s either side), or the same poses as ``/tf`` odom -> base_link."""
     m = Msgs("sqlite3")
-    cam = obs.cameras[0]
+    T_base_cam0 = T_BASE_LIDAR @ se3.inverse(obs.nominal)
+    tf = [m.transform_stamped(_hdr(m, 0.0, "base_link"), obs.lidar_frame, T_BASE_LIDAR)]
+    tf += [m.transform_stamped(_hdr(m, 0.0, "base_link"), cam.frame,
+                               T_base_cam0 @ se3.inverse(T_cam_rig))
+           for cam, T_cam_rig in zip(obs.cameras, obs.T_cam_rig, strict=True)]
     recs: list[tuple[str, str, int, Any]] = [
-        ("/tf_static", "tf2_msgs/msg/TFMessage", stamp_ns(0.0),
-         m.tf_message([m.transform_stamped(_hdr(m, 0.0, "base_link"), obs.lidar_frame,
-                                           T_BASE_LIDAR),
-                       m.transform_stamped(_hdr(m, 0.0, "base_link"), cam.frame,
-                                           T_BASE_LIDAR @ se3.inverse(obs.nominal))]))]
+        ("/tf_static", "tf2_msgs/msg/TFMessage", stamp_ns(0.0), m.tf_message(tf))]
     for k, fr in enumerate(obs.frames):
+        for c, (cam, img) in enumerate(zip(obs.cameras, fr.images, strict=True)):
+            image, info = cam_topics(c)
+            recs.append((info, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
+                         _info_msg(m, cam, img.stamp)))
+            recs.append((image, "sensor_msgs/msg/Image", stamp_ns(img.stamp),
+                         _image_msg(m, img, False)))
         img = fr.images[0]
-        recs.append((INFO, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
-                     _info_msg(m, cam, img.stamp)))
-        recs.append((CAM, "sensor_msgs/msg/Image", stamp_ns(img.stamp), _image_msg(m, img, False)))
         c = fr.cloud if times else dataclasses.replace(fr.cloud, time=None)
         recs.append((CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns(c.stamp),
                      _cloud_msg(m, fr.cloud) if times else plain_cloud_msg(m, c)))
@@ -205,3 +208,38 @@ def test_odometry_that_misses_the_sweep_is_refused(
     err = capsys.readouterr().err.strip()
     assert rc == 1 and not out.exists()
     assert "sweep 0" in err and "outside the trajectory" in err and "extrapolated" in err, err
+
+
+def test_a_rig_camera_that_fires_later_gets_the_lidar_motion_to_its_image(
+        tmp_path: Path, capsys: Any) -> None:
+    # Camera 1 takes its image 30 ms after camera 0's, from 12 cm further along the turn.
+    rig = simulate_spinning_lidar(0, scene="street", n_scans=6, cameras=2, width=414,
+                                  height=125, reflectivity_noise=0.0, image_noise=0.0,
+                                  speed=SPEED, yaw_rate=YAW_RATE, camera_delay=0.03)
+    bag = _write(tmp_path / "rig", _spaced(rig.observations))
+    topics = f"{cam_topics(0)[0]},{cam_topics(1)[0]}"
+    obs = read_bag_observations(bag, _opts(camera_topic=topics, odometry_topic=ODOM))
+    assert obs.deskew_report.endswith("the rig's images are up to 30.0 ms from camera 0's, "
+                                      "the lidar's motion to each one's time applied per camera")
+    want = se3.inverse(_motion(0.03)[0])  # lidar at camera 0's time -> at camera 1's
+    for f in obs.frames:
+        assert f.T_lidar_at_image is not None
+        assert np.array_equal(f.T_lidar_at_image[0], np.eye(4))
+        np.testing.assert_allclose(f.T_lidar_at_image[1], want, rtol=0, atol=1e-6)
+    # what overlays and reports draw for camera 1: the points at its own image time
+    f0 = obs.frames[0]
+    assert f0.T_lidar_at_image is not None
+    views = obs.laser_views()
+    assert np.array_equal(views[0].P_sensor, f0.cloud.xyz)
+    assert np.array_equal(views[1].P_sensor,
+                          se3.transform_points(f0.T_lidar_at_image[1], f0.cloud.xyz))
+    out = tmp_path / "r.yaml"
+    rc = main(["calibrate", "mi", str(bag), "--camera-topic", topics, "--lidar-topic", CLOUD,
+               "--odometry-topic", ODOM, "-o", str(out)])
+    assert rc == 0
+    capsys.readouterr()
+    xi = se3.se3_log(load_result(out).primary.T @ se3.inverse(rig.truth.primary.T))
+    # measured: rho (-0.47, -0.01, -0.02) cm, phi (+0.000, +0.017, -0.008) deg; the same
+    # sweeps with every image taken as at camera 0's time (T_lidar_at_image dropped) end at
+    # rho (-0.02, -0.21, -7.63) cm, phi (-0.000, +0.198, +0.009) deg
+    assert np.all(np.abs(xi[:3]) < 1e-2) and np.all(np.abs(np.degrees(xi[3:])) < 0.05), xi

@@ -389,8 +389,12 @@ def prepare_pairs(
         rng = np.linalg.norm(xyz, axis=1)
         views = [_pinhole_image(cam, img.grey())
                  for cam, img in zip(obs.cameras, fr.images, strict=False)]
+        # Each camera's points in the lidar frame at its own image time (rig cameras on
+        # separate clocks); the edge weights, a property of the sweep, stay the cloud's.
+        xyz_cam = ([xyz] * len(obs.cameras) if fr.T_lidar_at_image is None else
+                   [se3.transform_points(T, xyz) for T in fr.T_lidar_at_image])
         keeps = [
-            _near_view(K, cam.width, cam.height, obs.T_cam_rig[c] @ T_ref, xyz, tan_m)
+            _near_view(K, cam.width, cam.height, obs.T_cam_rig[c] @ T_ref, xyz_cam[c], tan_m)
             & (rng > min_range)
             for c, (cam, (_, K)) in enumerate(zip(obs.cameras, views, strict=False))
         ]
@@ -405,7 +409,7 @@ def prepare_pairs(
         for c, (cam, (grey, K)) in enumerate(zip(obs.cameras, views, strict=False)):
             keep = keeps[c]
             fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-            Ps.append(xyz[keep].astype(np.float32))
+            Ps.append(xyz_cam[c][keep].astype(np.float32))
             Is.append(inten[keep] if inten is not None else np.full(int(keep.sum()), np.nan))
             Ws.append(wts[keep])
             kept = np.flatnonzero(keep)

@@ -26,16 +26,38 @@ class ScanImageFrame:
         images: one :class:`Image` per camera, in the order of
             :attr:`ScanImageObservations.cameras`; ``images[i].frame`` names camera i.
         label: short text naming the frame (file stem, index).
+        T_lidar_at_image: ``None`` when every image was taken with the sweep (one trigger);
+            else one (4, 4) per camera mapping the cloud's points into the lidar frame *at
+            that camera's image time* — the lidar's own motion between the cloud's time and
+            the image's, for rig cameras on separate clocks on a moving vehicle (from its
+            poses; identity where the times agree).
     """
 
     cloud: PointCloud
     images: tuple[Image, ...]
     label: str = ""
+    T_lidar_at_image: tuple[NDArray[np.float64], ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "images", tuple(self.images))
         if not self.images:
             raise InputFormatError(f"scan-image frame {self.label!r}: needs at least one image")
+        if self.T_lidar_at_image is not None:
+            Ts = tuple(se3.validate_transform(T, f"scan-image frame {self.label!r}: "
+                                              f"T_lidar_at_image[{i}]")
+                       for i, T in enumerate(self.T_lidar_at_image))
+            if len(Ts) != len(self.images):
+                raise InputFormatError(
+                    f"scan-image frame {self.label!r}: {len(Ts)} T_lidar_at_image for "
+                    f"{len(self.images)} images"
+                )
+            object.__setattr__(self, "T_lidar_at_image", Ts)
+
+    def points_for_camera(self, i: int) -> NDArray[np.float64]:
+        """(N, 3) the cloud's points in the lidar frame at camera ``i``'s image time."""
+        if self.T_lidar_at_image is None:
+            return self.cloud.xyz
+        return se3.transform_points(self.T_lidar_at_image[i], self.cloud.xyz)
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,32 +159,32 @@ class ScanImageObservations:
         Ts = tuple(self.T_cam_rig[i] @ T_rig_new0 for i in ci)
         Ts = (np.eye(4), *Ts[1:])
         nominal = None if self.nominal is None else T_new0_rig @ self.nominal
+        def frame(k: int) -> ScanImageFrame:
+            fr = self.frames[k]
+            motions = fr.T_lidar_at_image
+            return ScanImageFrame(fr.cloud, tuple(fr.images[i] for i in ci), fr.label,
+                                  None if motions is None else tuple(motions[i] for i in ci))
+
         return ScanImageObservations(
             cameras=tuple(self.cameras[i] for i in ci),
             T_cam_rig=Ts,
-            frames=tuple(
-                ScanImageFrame(
-                    self.frames[k].cloud,
-                    tuple(self.frames[k].images[i] for i in ci),
-                    self.frames[k].label,
-                )
-                for k in fi
-            ),
+            frames=tuple(frame(k) for k in fi),
             lidar_frame=self.lidar_frame,
             nominal=nominal,
             nominal_source=self.nominal_source,
         )
 
     def laser_views(self) -> list[LaserView]:
-        """One view per (frame, camera): the image and the sweep's points in the lidar frame."""
+        """One view per (frame, camera): the image and the sweep's points in the lidar frame
+        (at that camera's image time, :meth:`ScanImageFrame.points_for_camera`)."""
         views = []
         for fr in self.frames:
-            for img, cam in zip(fr.images, self.cameras, strict=False):
+            for i, (img, cam) in enumerate(zip(fr.images, self.cameras, strict=False)):
                 views.append(
                     LaserView(
                         image=img,
                         camera=cam,
-                        P_sensor=fr.cloud.xyz,
+                        P_sensor=fr.points_for_camera(i),
                         sensor_frame=self.lidar_frame,
                         label=f"{fr.label} {cam.frame}".strip(),
                     )

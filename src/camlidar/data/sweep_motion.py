@@ -15,13 +15,14 @@ the sweep (ROS bags with odometry or ``/tf``).
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from camlidar.data.sensors import PointCloud
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 
-__all__ = ["MAX_POSE_GAP_S", "deskew_to_forward", "deskew_with_trajectory"]
+__all__ = ["MAX_POSE_GAP_S", "deskew_to_forward", "deskew_with_trajectory", "lidar_motion"]
 
 # deskew_with_trajectory: the longest time between two poses it interpolates across (2.5
 # revolutions at 10 Hz; odometry runs at 10-100 Hz)
@@ -78,26 +79,8 @@ def deskew_with_trajectory(cloud: PointCloud, T_world_lidar: Trajectory, t_ref: 
             f"{what}: deskewing needs each point's time, and the cloud has no time field"
         )
     times, index = np.unique(cloud.time, return_inverse=True)
-    lo, hi = float(T_world_lidar.stamps[0]), float(T_world_lidar.stamps[-1])
-    first = min(float(times.min(initial=t_ref)), t_ref)
-    last = max(float(times.max(initial=t_ref)), t_ref)
-    if first < lo - 1e-9 or last > hi + 1e-9:
-        raise InputFormatError(
-            f"{what}: its points and image span [{first:.6f}, {last:.6f}] s, outside the "
-            f"trajectory's [{lo:.6f}, {hi:.6f}] s (it is never extrapolated)"
-        )
-    # Interpolating across a gap in the poses (a dropped topic) would deskew with a motion
-    # that was never measured.
-    stamps = T_world_lidar.stamps
-    # the poses bracketing [first, last]: the last at or before it to the first at or after
-    i0 = max(int(np.searchsorted(stamps, first, side="right")) - 1, 0)
-    i1 = min(int(np.searchsorted(stamps, last, side="left")), len(stamps) - 1)
-    gap = float(np.max(np.diff(stamps[i0:i1 + 1]), initial=0.0))
-    if gap > MAX_POSE_GAP_S:
-        raise InputFormatError(
-            f"{what}: the trajectory has a gap of {gap:.3f} s across its points' times "
-            f"(at most {MAX_POSE_GAP_S} s between poses is interpolated)"
-        )
+    _check_covered(T_world_lidar, min(float(times.min(initial=t_ref)), t_ref),
+                   max(float(times.max(initial=t_ref)), t_ref), what, "its points and image")
     # One pose per distinct firing time (a spinning lidar fires its lasers together).
     T_ref_i = np.einsum("ij,njk->nik", se3.inverse(T_world_lidar.interpolate(t_ref)),
                         T_world_lidar.interpolate(times))
@@ -106,3 +89,35 @@ def deskew_with_trajectory(cloud: PointCloud, T_world_lidar: Trajectory, t_ref: 
     shift = float(np.max(np.linalg.norm(xyz - cloud.xyz, axis=1))) if len(cloud) else 0.0
     return (PointCloud(xyz, cloud.intensity, cloud.ring, None, float(t_ref), cloud.frame),
             shift)
+
+
+def lidar_motion(T_world_lidar: Trajectory, t_from: float, t_to: float,
+                 what: str = "image") -> NDArray[np.float64]:
+    """(4, 4) ``T_lidar(t_to)_lidar(t_from)``: maps points of the lidar frame at ``t_from``
+    into the lidar frame at ``t_to`` (the same poses and checks as
+    :func:`deskew_with_trajectory`)."""
+    _check_covered(T_world_lidar, min(t_from, t_to), max(t_from, t_to), what, "its times")
+    return np.asarray(se3.inverse(T_world_lidar.interpolate(t_to))
+                      @ T_world_lidar.interpolate(t_from), dtype=np.float64)
+
+
+def _check_covered(T_world_lidar: Trajectory, first: float, last: float, what: str,
+                   span: str) -> None:
+    """Refuse ``[first, last]`` outside the poses (never extrapolated) or across a gap in
+    them: interpolating across a dropped topic would use a motion never measured."""
+    stamps = T_world_lidar.stamps
+    lo, hi = float(stamps[0]), float(stamps[-1])
+    if first < lo - 1e-9 or last > hi + 1e-9:
+        raise InputFormatError(
+            f"{what}: {span} span [{first:.6f}, {last:.6f}] s, outside the trajectory's "
+            f"[{lo:.6f}, {hi:.6f}] s (it is never extrapolated)"
+        )
+    # the poses bracketing [first, last]: the last at or before it to the first at or after
+    i0 = max(int(np.searchsorted(stamps, first, side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(stamps, last, side="left")), len(stamps) - 1)
+    gap = float(np.max(np.diff(stamps[i0:i1 + 1]), initial=0.0))
+    if gap > MAX_POSE_GAP_S:
+        raise InputFormatError(
+            f"{what}: the trajectory has a gap of {gap:.3f} s across {span} "
+            f"(at most {MAX_POSE_GAP_S} s between poses is interpolated)"
+        )

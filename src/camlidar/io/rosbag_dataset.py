@@ -26,7 +26,9 @@ method's kind). Options (all strings unless noted):
     or of a frame tied to it, with which every sweep is deskewed to its image's time
     (camera 0's) from its points' own times
     (:func:`~camlidar.data.sweep_motion.deskew_with_trajectory`) — a turn during the sweep
-    otherwise moves the calibration along the optical axis (README, "Which frames").
+    otherwise moves the calibration along the optical axis (README, "Which frames"); a
+    rig's further cameras get the lidar's motion from camera 0's image time to theirs
+    (``ScanImageFrame.T_lidar_at_image``).
 ``world_frame``
     instead of an odometry topic, take the trajectory from ``/tf``: poses in this frame of
     the LRF (motion-lrf, scan-image: the lidar) or of ``base_frame`` (pushbroom-rig), chains
@@ -69,7 +71,7 @@ from camlidar.data.pushbroom import PushbroomDrive, PushbroomObservations
 from camlidar.data.rig import CameraRig
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image
-from camlidar.data.sweep_motion import deskew_with_trajectory
+from camlidar.data.sweep_motion import deskew_with_trajectory, lidar_motion
 from camlidar.data.time_sync import SyncReport, pair_messages
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
@@ -245,21 +247,33 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
             "check the camera topics, or raise --sync-tolerance"
         )
     clouds_kept = [pairs[k][1] for k in keep]
+    images_kept = [(pairs[k][0], *(m[k] for m in per_camera)) for k in keep]
+    motions: list[tuple[np.ndarray, ...] | None] = [None] * len(keep)
     deskew = _lidar_trajectory(path, options, lidar_frame, stamp)
     deskew_note = None
     if deskew is not None:
         traj, source = deskew
         shifts = []
-        for n, k in enumerate(keep):
-            clouds_kept[n], shift = deskew_with_trajectory(
-                clouds_kept[n], traj, pairs[k][0].stamp,
-                f"{path}: topic {lidar_topic!r}: sweep {n} (stamp {pairs[k][1].stamp:.6f} s)")
+        for n, shot in enumerate(images_kept):
+            what = f"{path}: topic {lidar_topic!r}: sweep {n} (stamp {clouds_kept[n].stamp:.6f} s)"
+            clouds_kept[n], shift = deskew_with_trajectory(clouds_kept[n], traj, shot[0].stamp,
+                                                           what)
             shifts.append(shift)
+            if others:
+                # Each further camera's image may come from another instant (cameras on
+                # separate clocks): the lidar's motion from camera 0's time to its own.
+                motions[n] = (np.eye(4), *(lidar_motion(traj, shot[0].stamp, img.stamp,
+                                                        f"{what}, camera {img.frame!r}")
+                                           for img in shot[1:]))
         deskew_note = (f"{len(keep)} sweeps deskewed to their images' times with {source} "
                        f"(points moved by up to {100 * max(shifts):.1f} cm)")
+        if others:
+            dt = max(abs(img.stamp - shot[0].stamp) for shot in images_kept for img in shot)
+            deskew_note += (f"; the rig's images are up to {1000 * dt:.1f} ms from camera "
+                            "0's, the lidar's motion to each one's time applied per camera")
     frames = tuple(
-        ScanImageFrame(clouds_kept[n], (pairs[k][0], *(m[k] for m in per_camera)), f"{n:04d}")
-        for n, k in enumerate(keep)
+        ScanImageFrame(clouds_kept[n], images_kept[n], f"{n:04d}", motions[n])
+        for n in range(len(keep))
     )
     nominal = _static(path, camera.frame, lidar_frame)
     obs = ScanImageObservations(

@@ -93,9 +93,11 @@ def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
             rel = f"images/{stem}_{img.frame}.png"
             write_png(folder / rel, img.pixels)
             imgs.append(rel)
-        frames.append(
-            {"label": label, "stamp": float(fr.cloud.stamp), "cloud": cloud_rel, "images": imgs}
-        )
+        entry: dict[str, Any] = {"label": label, "stamp": float(fr.cloud.stamp),
+                                 "cloud": cloud_rel, "images": imgs}
+        if fr.T_lidar_at_image is not None:
+            entry["T_lidar_at_image"] = [np.asarray(T).tolist() for T in fr.T_lidar_at_image]
+        frames.append(entry)
     return {
         "cameras": [camera_to_dict(c) for c in obs.cameras],
         "T_cam_rig": [np.asarray(T).tolist() for T in obs.T_cam_rig],
@@ -126,7 +128,13 @@ def _read(
             Image(read_image(folder / str(p)), stamp=float(f.get("stamp", 0.0)), frame=c.frame)
             for p, c in zip(f["images"], cams, strict=False)
         )
-        frames.append(ScanImageFrame(cloud, imgs, str(f.get("label", ""))))
+        motions = f.get("T_lidar_at_image")
+        if motions is not None and not isinstance(motions, list):
+            raise InputFormatError(f"{folder}/dataset.yaml: T_lidar_at_image: expected a list "
+                                   "of 4x4 matrices, one per camera")
+        frames.append(ScanImageFrame(
+            cloud, imgs, str(f.get("label", "")),
+            None if motions is None else tuple(_matrix(T, "T_lidar_at_image") for T in motions)))
     nominal = fields.get("nominal")
     obs = ScanImageObservations(
         cams,

@@ -16,6 +16,8 @@ driver without motion compensation does. The sweep then starts and ends behind t
 faces forward at the stop's pose, where the images are rendered (as KITTI triggers its
 cameras); it runs anticlockwise seen from above (the HDL-64E's runs clockwise), so
 :func:`~camlidar.data.sweep_motion.deskew_to_forward` undoes it with ``clockwise=False``.
+With ``camera_delay`` (seconds) camera 1 of a rig is not triggered with camera 0: it takes
+its image that much later, from where the moving car is then (cameras on separate clocks).
 
 Monte-Carlo studies that need many noise draws of one drive use
 :func:`spinning_lidar_scene` (ray cast once: the street, the stops and the truth of
@@ -207,13 +209,17 @@ def simulate_spinning_lidar(
     supersample: int = 2,
     speed: float = 0.0,
     yaw_rate: float = 0.0,
+    camera_delay: float = 0.0,
 ) -> SimulatedDataset:
     """Simulate ``n_scans`` scan–image pairs; see the module docstring (``speed`` m/s along
     the lidar's x and ``yaw_rate`` rad/s, left positive: the car's motion through each
-    sweep)."""
+    sweep; ``camera_delay`` s: camera 1's image after camera 0's)."""
     _check_options(scene, n_scans, cameras)
-    if not (np.isfinite(speed) and np.isfinite(yaw_rate)):
-        raise InputFormatError(f"speed, yaw_rate: expected finite, got {speed}, {yaw_rate}")
+    if not (np.isfinite(speed) and np.isfinite(yaw_rate) and np.isfinite(camera_delay)):
+        raise InputFormatError(f"speed, yaw_rate, camera_delay: expected finite, got {speed}, "
+                               f"{yaw_rate}, {camera_delay}")
+    if camera_delay != 0.0 and cameras < 2:
+        raise InputFormatError("camera_delay: delays camera 1 of a rig; needs cameras=2")
     moving = speed != 0.0 or yaw_rate != 0.0
     rng = np.random.default_rng(seed)
     rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
@@ -230,7 +236,12 @@ def simulate_spinning_lidar(
         light = np.r_[rng.normal(0, 0.5, 2), 1.0]
         images = []
         for c, cam in enumerate(rig.cams):
-            T_world_cam = rig.T_world_cam(T_world_lidar, c)
+            delay = float(camera_delay) if c > 0 else 0.0
+            # where the car is when this camera fires (planar motion, as through the sweep)
+            T_world_lidar_c = T_world_lidar if delay == 0.0 else (
+                T_world_lidar @ se3.transform_from_xyz_rpy(
+                    [speed * delay, 0.0, 0.0, 0.0, 0.0, yaw_rate * delay]))
+            T_world_cam = rig.T_world_cam(T_world_lidar_c, c)
             img, _ = render(
                 rig.world,
                 cam,
@@ -240,7 +251,7 @@ def simulate_spinning_lidar(
                 supersample=int(supersample),
                 light_dir_world=light,
                 ambient=_AMBIENT,
-                stamp=stamp,
+                stamp=stamp + delay,
             )
             images.append(img)
         frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}"))
@@ -248,6 +259,8 @@ def simulate_spinning_lidar(
     meta = _meta(seed, scene, n_scans, cameras, lidar)
     if moving:
         meta.update(speed=float(speed), yaw_rate=float(yaw_rate))
+    if camera_delay != 0.0:
+        meta.update(camera_delay=float(camera_delay))
     return _dataset(rig, frames, nominal, meta)
 
 
@@ -428,6 +441,8 @@ register_scenario(
             Option("response", str, "linear", "lidar reflectivity response: linear, nonmonotone"),
             Option("speed", float, 0.0, "car speed through each sweep, m/s (0: snapshots)"),
             Option("yaw_rate", float, 0.0, "car turn rate through each sweep, rad/s, left +"),
+            Option("camera_delay", float, 0.0, "camera 1's image this many seconds after "
+                   "camera 0's, from the moving car (cameras=2)"),
         ),
         simulate=simulate_spinning_lidar,
         quick={"n_scans": 6, "scene": "garage", "width": 414, "height": 125},
