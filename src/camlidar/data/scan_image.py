@@ -159,6 +159,7 @@ class ScanImageObservations:
         Ts = tuple(self.T_cam_rig[i] @ T_rig_new0 for i in ci)
         Ts = (np.eye(4), *Ts[1:])
         nominal = None if self.nominal is None else T_new0_rig @ self.nominal
+
         def frame(k: int) -> ScanImageFrame:
             fr = self.frames[k]
             motions = fr.T_lidar_at_image

@@ -24,8 +24,8 @@ from camlidar.geometry import se3
 
 __all__ = ["MAX_POSE_GAP_S", "deskew_to_forward", "deskew_with_trajectory", "lidar_motion"]
 
-# deskew_with_trajectory: the longest time between two poses it interpolates across (2.5
-# revolutions at 10 Hz; odometry runs at 10-100 Hz)
+# The longest time between two poses that deskew_with_trajectory and lidar_motion
+# interpolate across (2.5 revolutions at 10 Hz; odometry runs at 10-100 Hz).
 MAX_POSE_GAP_S = 0.25
 
 
