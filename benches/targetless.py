@@ -548,24 +548,16 @@ def main() -> int:
     ap.add_argument("--image-scale", type=int, default=1,
                     help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                    help="a method option on top of the defaults (every variant, both studies); "
-                         "VALUE in JSON, e.g. init_uncertainty=[20,10]; repeatable")
+                    help="a method option on top of the defaults (every variant, both studies), "
+                         "read as the calibrate command's KEY=VALUE, e.g. "
+                         "init_uncertainty=[20,10]; repeatable")
     ap.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
                     help="(b): a reader option on top of each set's, e.g. frames=1:21:2 or "
                          "cameras=3 (the calibrate command's --data-option); repeatable")
     ap.add_argument("--out", default="targetless.json", help="JSON file name in benches/out")
     args = ap.parse_args()
-    extra: dict[str, Any] = {}
-    for item in args.option:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            ap.error(f"--option: expected KEY=VALUE, got {item!r}")
-        try:
-            extra[key] = json.loads(value)
-        except json.JSONDecodeError:
-            ap.error(f"--option {key}: VALUE must be JSON (a number, true/false, a list), "
-                     f"got {value!r}")
     try:  # read as the calibrate command reads them (YAML scalars, ranges kept as text)
+        extra = parse_key_values(args.option, "--option")
         data_options = parse_key_values(args.data_option, "--data-option")
     except InputFormatError as exc:
         ap.error(str(exc))
