@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import least_squares, minimize
@@ -130,9 +131,9 @@ def symmetric_epipolar(A_cam: Array, pair: EpipolarPair, focal: float) -> Array:
 def symmetric_epipolar_stack(A_cams: Array, pair: EpipolarPair, focal: float) -> Array:
     """(K, 2N) signed symmetric epipolar distances in pixels for K motions ``A_cams`` (K, 4, 4).
 
-    One pass over the pair's points for all K motions: the numerical Jacobian's twelve
-    perturbed motions cost about what one did, where a call per motion was mostly
-    per-call overhead on pairs of tens of points.
+    One pass over the pair's points for all K motions (:func:`_epipolar_distances`): the
+    numerical Jacobian's twelve perturbed motions cost about what one did, where a call per
+    motion was mostly per-call overhead.
     """
     A = np.asarray(A_cams, dtype=np.float64)
     # inverse(A) = [R, t] maps points of the first camera into the second.
@@ -145,15 +146,34 @@ def symmetric_epipolar_stack(A_cams: Array, pair: EpipolarPair, focal: float) ->
     t_hat[:, 0, 1], t_hat[:, 0, 2], t_hat[:, 1, 2] = -t[:, 2], t[:, 1], -t[:, 0]
     t_hat[:, 1, 0], t_hat[:, 2, 0], t_hat[:, 2, 1] = t[:, 2], -t[:, 1], t[:, 0]
     E = t_hat @ R
-    n = pair.x0.shape[0]
-    X0 = np.column_stack([pair.x0, np.ones(n)])
-    X1 = np.column_stack([pair.x1, np.ones(n)])
-    l1 = np.einsum("nj,kij->kni", X0, E)  # epipolar lines in the second image (X0 E^T)
-    l0 = np.einsum("nj,kji->kni", X1, E)  # and in the first (X1 E)
-    num = np.einsum("nj,knj->kn", X1, l1)
-    d1 = num / np.maximum(np.hypot(l1[..., 0], l1[..., 1]), 1e-12)
-    d0 = num / np.maximum(np.hypot(l0[..., 0], l0[..., 1]), 1e-12)
-    return focal * np.concatenate([d1, d0], axis=1)
+    out = np.empty((A.shape[0], 2 * pair.x0.shape[0]))
+    _epipolar_distances(np.ascontiguousarray(E), np.ascontiguousarray(pair.x0, dtype=np.float64),
+                        np.ascontiguousarray(pair.x1, dtype=np.float64), float(focal), out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _epipolar_distances(E: Array, x0: Array, x1: Array, focal: float, out: Array) -> None:
+    """``out[k]`` (2N,): the symmetric distances of every point pair under essential matrix
+    ``E[k]`` (K, 3, 3), first ``(N,)`` to the lines in the second image, then in the first.
+
+    One fused loop: the Levenberg-Marquardt steps evaluate 13 motions of every pair tens of
+    times, where numpy's temporaries cost several times the arithmetic.
+    """
+    n = x0.shape[0]
+    for k in range(E.shape[0]):
+        e = E[k]
+        for p in range(n):
+            u0, v0, u1, v1 = x0[p, 0], x0[p, 1], x1[p, 0], x1[p, 1]
+            # epipolar line of x0 in the second image (E x0) and of x1 in the first (E^T x1)
+            a1 = e[0, 0] * u0 + e[0, 1] * v0 + e[0, 2]
+            b1 = e[1, 0] * u0 + e[1, 1] * v0 + e[1, 2]
+            c1 = e[2, 0] * u0 + e[2, 1] * v0 + e[2, 2]
+            a0 = e[0, 0] * u1 + e[1, 0] * v1 + e[2, 0]
+            b0 = e[0, 1] * u1 + e[1, 1] * v1 + e[2, 1]
+            num = u1 * a1 + v1 * b1 + c1
+            out[k, p] = focal * num / max(np.hypot(a1, b1), 1e-12)
+            out[k, n + p] = focal * num / max(np.hypot(a0, b0), 1e-12)
 
 
 def _span_motion(B: Array, pair: EpipolarPair, j: int) -> Array:
