@@ -45,6 +45,7 @@ from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.io.dataset import ForeignFormat, register_foreign_format
+from camlidar.io.frame_selection import parse_index_list, select_frames
 from camlidar.io.image_file import read_image
 
 __all__ = [
@@ -284,31 +285,6 @@ def find_raw_drive(path: Path) -> Path | None:
 # --- options -----------------------------------------------------------------------------
 
 
-def parse_index_list(value: Any, n: int, what: str) -> list[int]:
-    """Frame/camera selection from an option value: int, list, ``"a:b"`` or ``"a,b,c"``."""
-    if isinstance(value, bool):
-        raise InputFormatError(f"option {what}: expected indices, got {value!r}")
-    if isinstance(value, int):
-        return [value]
-    if isinstance(value, (list, tuple)):
-        try:
-            return [int(v) for v in value]
-        except (TypeError, ValueError):
-            raise InputFormatError(f"option {what}: not a list of integers: {value!r}") from None
-    s = str(value).strip()
-    try:
-        if ":" in s:
-            parts = [int(v) if v else None for v in s.split(":")]
-            if len(parts) > 3:
-                raise ValueError
-            return list(range(n))[slice(*parts)]
-        return [int(v) for v in s.split(",") if v.strip()]
-    except ValueError:
-        raise InputFormatError(
-            f"option {what}: {value!r} is not 'a:b', 'a:b:step' or 'i,j,k'"
-        ) from None
-
-
 def _check_options(options: Mapping[str, Any]) -> None:
     unknown = set(options) - {"frames", "cameras", "camera", "max_frames", "deskew"}
     if unknown:
@@ -327,24 +303,7 @@ def _select(
     n = len(names)
     if n == 0:
         raise InputFormatError(f"{where}: no Velodyne scans found")
-    frames = (
-        parse_index_list(options["frames"], n, "frames") if "frames" in options else list(range(n))
-    )
-    for i in frames:
-        if not 0 <= i < n:
-            raise InputFormatError(f"option frames: index {i} out of range (0..{n - 1})")
-    if "max_frames" in options:
-        m = options["max_frames"]
-        if isinstance(m, bool) or not isinstance(m, int) or m < 1:
-            raise InputFormatError(f"option max_frames: expected a positive integer, got {m!r}")
-        if m < len(frames):
-            # Spread over the selection, first and last kept: views that differ fix the
-            # extrinsic better than as many consecutive ones (README: ten frames from one
-            # half of drive 0005 3-10 of 10 trials within 0.5 deg / 5 cm, ten spread over
-            # the whole drive 9-10).
-            frames = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, m).round()]
-    if not frames:
-        raise InputFormatError("option frames: selects no frame")
+    frames = select_frames(options, n)
     cam_opt = options.get("cameras", options.get("camera", 2))
     cams = parse_index_list(cam_opt, 4, "cameras")
     if not cams or any(not 0 <= c <= 3 for c in cams) or len(set(cams)) != len(cams):

@@ -1,0 +1,71 @@
+"""Which frames of a recording to use: the ``frames`` and ``max_frames`` reader options.
+
+Shared by the readers of multi-frame data (KITTI raw and object folders, ROS bags), so the
+same text selects the same frames everywhere: ``frames`` is an index, a list, ``"a:b"`` /
+``"a:b:step"`` (Python slice) or ``"i,j,k"``; ``max_frames`` keeps at most that many of the
+selection, evenly spread over it with the first and last kept.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from camlidar.errors import InputFormatError
+
+__all__ = ["parse_index_list", "select_frames"]
+
+
+def parse_index_list(value: Any, n: int, what: str) -> list[int]:
+    """Frame/camera selection from an option value: int, list, ``"a:b"`` or ``"a,b,c"``."""
+    if isinstance(value, bool):
+        raise InputFormatError(f"option {what}: expected indices, got {value!r}")
+    if isinstance(value, int):
+        return [value]
+    if isinstance(value, (list, tuple)):
+        try:
+            return [int(v) for v in value]
+        except (TypeError, ValueError):
+            raise InputFormatError(f"option {what}: not a list of integers: {value!r}") from None
+    s = str(value).strip()
+    try:
+        if ":" in s:
+            parts = [int(v) if v else None for v in s.split(":")]
+            if len(parts) > 3:
+                raise ValueError
+            return list(range(n))[slice(*parts)]
+        return [int(v) for v in s.split(",") if v.strip()]
+    except ValueError:
+        raise InputFormatError(
+            f"option {what}: {value!r} is not 'a:b', 'a:b:step' or 'i,j,k'"
+        ) from None
+
+
+def select_frames(options: Mapping[str, Any], n: int,
+                  default_max: int | None = None) -> list[int]:
+    """Indices of the ``n`` frames that ``options["frames"]`` and ``options["max_frames"]``
+    select (all of them by default; at most ``default_max`` when neither option is given).
+
+    ``max_frames`` spreads over the selection, first and last kept: views that differ fix
+    the extrinsic better than as many consecutive ones (README, "Which frames": ten frames
+    from one half of KITTI drive 0005 3-10 of 10 trials within 0.5 deg / 5 cm, ten spread
+    over the whole drive 9-10).
+    """
+    frames = (parse_index_list(options["frames"], n, "frames") if "frames" in options
+              else list(range(n)))
+    for i in frames:
+        if not 0 <= i < n:
+            raise InputFormatError(f"option frames: index {i} out of range (0..{n - 1})")
+    m = options.get("max_frames")
+    if m is None and "frames" not in options:
+        m = default_max
+    if m is not None:
+        if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+            raise InputFormatError(f"option max_frames: expected a positive integer, got {m!r}")
+        if m < len(frames):
+            frames = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, m).round()]
+    if not frames:
+        raise InputFormatError("option frames: selects no frame")
+    return frames
