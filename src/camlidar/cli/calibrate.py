@@ -46,9 +46,10 @@ def run(args: argparse.Namespace) -> int:
     for sync in getattr(ds.observations, "sync_reports", ()):
         for line in sync.summary().splitlines():
             print(f"  sync: {line}")
-    deskewed = getattr(ds.observations, "deskew_report", None)
-    if deskewed:
-        print(f"  deskew: {deskewed}")
+    for label, attr in (("frames", "frames_report"), ("deskew", "deskew_report")):
+        note = getattr(ds.observations, attr, None)
+        if note:
+            print(f"  {label}: {note}")
     if ds.kind not in method.observation_kinds:
         raise InputFormatError(
             f"method {method.name!r} calibrates {', '.join(method.observation_kinds)} data; "

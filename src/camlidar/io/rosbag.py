@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import sqlite3
 import struct
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Container, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +44,7 @@ from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 
 __all__ = [
     "BagTopic",
+    "MessageStamp",
     "list_topics",
     "lookup_static_transform",
     "read_camera_info",
@@ -51,6 +52,7 @@ __all__ = [
     "read_images",
     "read_odometry",
     "read_scans",
+    "read_stamps",
     "read_static_transforms",
     "read_transform_trajectory",
 ]
@@ -201,11 +203,14 @@ def _window(time_range: tuple[float, float] | None) -> tuple[int | None, int | N
 def _messages(
     path: str | Path, topic: str, msgtypes: Sequence[str],
     time_range: tuple[float, float] | None = None,
+    keep: Container[int] | None = None,
 ) -> Iterator[tuple[str, Any, int]]:
     """``(msgtype, message, bag_time_ns)`` of every message on ``topic``, in bag order.
 
     ``time_range = (start, stop)`` keeps messages recorded in ``[start, stop)`` seconds of
-    bag time (the recording clock, not the header stamps).
+    bag time (the recording clock, not the header stamps). ``keep``: only the messages at
+    these positions (0 = the topic's first message in the window) are deserialised and
+    yielded — a long recording's other sweeps and images are never decoded.
     """
     p = Path(path)
     errors = _reader_errors()
@@ -213,9 +218,13 @@ def _messages(
     with _open(p) as reader:
         conns = _connections(reader, p, topic, msgtypes)
         it = reader.messages(connections=conns, start=start, stop=stop)
+        k = -1
         while True:
             try:
                 con, t_ns, raw = next(it)
+                k += 1
+                if keep is not None and k not in keep:
+                    continue
                 msg = reader.deserialize(raw, con.msgtype)
             except StopIteration:
                 return
@@ -456,6 +465,7 @@ def read_clouds(
     ring_field: str | None = None,
     time_field: str | None = None,
     time_range: tuple[float, float] | None = None,
+    keep: Container[int] | None = None,
 ) -> list[PointCloud]:
     """``sensor_msgs/PointCloud2`` messages as :class:`PointCloud` (``xyz`` (N, 3) metres).
 
@@ -463,14 +473,41 @@ def read_clouds(
     (offset, datatype). ``x``, ``y``, ``z`` are required; intensity, ring and per-point time
     are optional and found under their usual names (:data:`INTENSITY_FIELDS`,
     :data:`RING_FIELDS`, :data:`TIME_FIELDS`), or under the names given (``""`` = ignore).
-    Points with a NaN coordinate or at the exact origin (no return) are skipped.
+    Points with a NaN coordinate or at the exact origin (no return) are skipped. ``keep``:
+    only the messages at these positions on the topic (see :func:`read_stamps`).
     """
     names = {"intensity": intensity_field, "ring": ring_field, "time": time_field}
     out = []
-    for _, msg, t_ns in _messages(path, topic, (POINT_CLOUD2,), time_range):
+    for _, msg, t_ns in _messages(path, topic, (POINT_CLOUD2,), time_range, keep):
         s = _stamp(msg, t_ns, stamp, topic)
         fr = _frame(msg.header.frame_id, frame, topic, "header.frame_id")
         out.append(_point_cloud(msg, topic, s, fr, point_time, names))
+    return _collect(out, path, topic)
+
+
+@dataclass(frozen=True)
+class MessageStamp:
+    """Time and frame of one message, without its data (for pairing before decoding)."""
+
+    stamp: float
+    frame: str
+
+
+_STAMPED = {"cloud": (POINT_CLOUD2,), "image": (IMAGE, COMPRESSED_IMAGE)}
+
+
+def read_stamps(
+    path: str | Path, topic: str, kind: str, *, stamp: StampSource = "header",
+    time_range: tuple[float, float] | None = None,
+) -> list[MessageStamp]:
+    """Stamp and ``header.frame_id`` of every ``kind`` (``"cloud"`` or ``"image"``) message
+    on ``topic``, in bag order: position ``k`` of this list is position ``k`` that
+    ``read_clouds(keep=...)`` / ``read_images(keep=...)`` take. Each message is
+    deserialised and dropped, so a long recording costs no memory here."""
+    out = []
+    for _, msg, t_ns in _messages(path, topic, _STAMPED[kind], time_range):
+        out.append(MessageStamp(_stamp(msg, t_ns, stamp, topic),
+                                _frame(msg.header.frame_id, None, topic, "header.frame_id")))
     return _collect(out, path, topic)
 
 
@@ -524,15 +561,17 @@ def _compressed_image(msg: Any, topic: str) -> NDArray[Any]:
 
 def read_images(
     path: str | Path, topic: str, *, frame: str | None = None, stamp: StampSource = "header",
-    time_range: tuple[float, float] | None = None,
+    time_range: tuple[float, float] | None = None, keep: Container[int] | None = None,
 ) -> list[Image]:
     """``sensor_msgs/Image`` or ``CompressedImage`` messages as :class:`Image`.
 
     Pixels are (H, W) grey or (H, W, 3) RGB, uint8 or uint16 as recorded (``bgr*`` encodings
-    are reordered to RGB, alpha is dropped, Bayer patterns are demosaiced).
+    are reordered to RGB, alpha is dropped, Bayer patterns are demosaiced). ``keep``: only
+    the messages at these positions on the topic (see :func:`read_stamps`).
     """
     out = []
-    for msgtype, msg, t_ns in _messages(path, topic, (IMAGE, COMPRESSED_IMAGE), time_range):
+    for msgtype, msg, t_ns in _messages(path, topic, (IMAGE, COMPRESSED_IMAGE), time_range,
+                                        keep):
         s = _stamp(msg, t_ns, stamp, topic)
         fr = _frame(msg.header.frame_id, frame, topic, "header.frame_id")
         px = _raw_image(msg, topic) if msgtype == IMAGE else _compressed_image(msg, topic)

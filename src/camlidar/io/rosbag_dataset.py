@@ -42,6 +42,11 @@ method's kind). Options (all strings unless noted):
 ``sync_tolerance``
     seconds (float) within which an image and a sweep/scan pair up; default per kind
     (:data:`DEFAULT_TOLERANCE`).
+``frames``, ``max_frames``
+    scan-image: which of the paired sweeps to use (:mod:`camlidar.io.frame_selection`, as
+    for KITTI: ``frames=0:200:10``, ``max_frames=10`` spread over them); without either, at
+    most :data:`DEFAULT_MAX_FRAMES` spread over the recording. Only the sweeps and images
+    used are decoded.
 ``target``
     target YAML file (lrf-target; a checkerboard target for board-scan).
 ``stamp``
@@ -52,13 +57,14 @@ lidar). For scan-image and pushbroom-rig, the camera 0 -> lidar transform on ``/
 (if the bag has one, directly or through the base) becomes the nominal starting point. The
 pairing reports (:class:`~camlidar.data.time_sync.SyncReport`) are kept on the observations so
 callers can print them: ``sync_report`` (the camera-lidar pairing) and ``sync_reports`` (that
-one first, then one per further camera of a rig, paired with camera 0); a deskewed
-scan-image set also carries ``deskew_report``, one line saying what was done.
+one first, then one per further camera of a rig, paired with camera 0); a scan-image set
+also carries ``frames_report`` (which sweeps were used, when not all) and ``deskew_report``
+(what deskewing did), one line each or None.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Container, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -77,8 +83,10 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.io import rosbag
 from camlidar.io.dataset import ANY_KIND, ForeignFormat, register_foreign_format
+from camlidar.io.frame_selection import select_frames
 
-__all__ = ["BAG_KINDS", "DEFAULT_TOLERANCE", "is_bag", "read_bag_observations"]
+__all__ = ["BAG_KINDS", "DEFAULT_MAX_FRAMES", "DEFAULT_TOLERANCE", "is_bag",
+           "read_bag_observations"]
 
 # Seconds between an image and its sweep/scan: a spinning lidar sweeps in 0.1 s, so half a
 # sweep for scan-image; a moving LRF rig needs tighter pairs; target snapshots are static.
@@ -89,7 +97,11 @@ DEFAULT_TOLERANCE = {"scan-image": 0.05, "motion-lrf": 0.02, "lrf-target": 0.1,
 BAG_KINDS = ("scan-image", "motion-lrf", "lrf-target", "board-scan", "pushbroom-rig")
 _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometry_topic",
             "sync_tolerance", "target", "stamp", "world_frame", "base_frame", "trajectory",
-            "trajectory_times"}
+            "trajectory_times", "frames", "max_frames"}
+# scan-image: the sweeps used when neither frames nor max_frames is given, spread over the
+# recording (README, "Which frames": 10-20 frames spread over a drive reach the targets;
+# every sweep of a long bag would cost minutes and gigabytes for nothing).
+DEFAULT_MAX_FRAMES = 20
 
 
 def is_bag(path: str | Path) -> bool:
@@ -155,15 +167,13 @@ def _cameras(path: Path, options: Mapping[str, Any], kind: str,
     return out
 
 
-def _images(path: Path, topic: str, camera: Any, stamp: Any) -> list[Image]:
-    """Images of ``topic``, named after the camera (CameraInfo's frame); sizes must match."""
+def _images(path: Path, topic: str, camera: Any, stamp: Any,
+            keep: Container[int] | None = None) -> list[Image]:
+    """Images of ``topic`` (those at positions ``keep``), named after the camera
+    (CameraInfo's frame); frames and sizes must match."""
     out = []
-    for img in rosbag.read_images(path, topic, stamp=stamp):
-        if img.frame != camera.frame:
-            raise InputFormatError(
-                f"{path}: topic {topic!r}: header.frame_id {img.frame!r} differs from the "
-                f"CameraInfo frame {camera.frame!r}; images and CameraInfo must be of one camera"
-            )
+    for img in rosbag.read_images(path, topic, stamp=stamp, keep=keep):
+        _check_image_frame(path, topic, img.frame, camera)
         if img.shape != (camera.height, camera.width):
             raise InputFormatError(
                 f"{path}: topic {topic!r}: image is {img.shape[1]}x{img.shape[0]} but the "
@@ -171,6 +181,53 @@ def _images(path: Path, topic: str, camera: Any, stamp: Any) -> list[Image]:
             )
         out.append(img)
     return out
+
+
+def _check_image_frame(path: Path, topic: str, frame: str, camera: Any) -> None:
+    if frame != camera.frame:
+        raise InputFormatError(
+            f"{path}: topic {topic!r}: header.frame_id {frame!r} differs from the "
+            f"CameraInfo frame {camera.frame!r}; images and CameraInfo must be of one camera"
+        )
+
+
+def _image_stamps(path: Path, topic: str, camera: Any, stamp: Any) -> list[Any]:
+    """Stamps (:class:`~camlidar.io.rosbag.MessageStamp`) of every image on ``topic``."""
+    out = rosbag.read_stamps(path, topic, "image", stamp=stamp)
+    for st in out:
+        _check_image_frame(path, topic, st.frame, camera)
+    return out
+
+
+def _decode(path: Path, topic: str, positions: list[int],
+            read: Callable[[set[int]], list[Any]]) -> dict[int, Any]:
+    """The messages of ``topic`` at ``positions``, decoded by ``read(keep)``, by position."""
+    wanted = sorted(set(positions))
+    got = read(set(wanted))
+    if len(got) != len(wanted):  # the bag's index and its messages disagree
+        raise InputFormatError(
+            f"{path}: topic {topic!r}: {len(got)} messages read back of {len(wanted)} paired; "
+            "the bag may be truncated or corrupt"
+        )
+    return dict(zip(wanted, got, strict=True))
+
+
+def _decoded_images(path: Path, topic: str, camera: Any, stamp: Any,
+                    positions: list[int]) -> list[Image]:
+    """Camera ``topic``'s images at ``positions`` (one per kept frame), decoded."""
+    by_pos = _decode(path, topic, positions,
+                     lambda idx: _images(path, topic, camera, stamp, keep=idx))
+    return [by_pos[p] for p in positions]
+
+
+def _frames_note(options: Mapping[str, Any], used: int, usable: int) -> str | None:
+    """One line on the sweeps chosen, or None when every usable one is used."""
+    if used == usable:
+        return None
+    how = ("chosen by the frames / max_frames options" if "frames" in options
+           or "max_frames" in options else
+           f"max_frames={DEFAULT_MAX_FRAMES} by default; --data-option max_frames=N or frames=a:b")
+    return f"using {used} of {usable} sweeps, spread over the recording ({how})"
 
 
 def _one_frame(items: list[Any], path: Path, topic: str) -> str:
@@ -225,29 +282,38 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
     tol = _tolerance(options, kind)
     (cam_topic, camera), others = cams[0], cams[1:]
     T_cam_rig = _rig_mounting(path, cams, camera.frame)
-    images = _images(path, cam_topic, camera, stamp)
-    clouds = rosbag.read_clouds(path, lidar_topic, stamp=stamp)
-    lidar_frame = _one_frame(clouds, path, lidar_topic)
+    # Pair by the stamps first and decode only the sweeps and images used: a long recording
+    # has thousands of sweeps, of which 10-20 spread over it are what the methods need.
+    image_stamps = _image_stamps(path, cam_topic, camera, stamp)
+    cloud_stamps = rosbag.read_stamps(path, lidar_topic, "cloud", stamp=stamp)
+    lidar_frame = _one_frame(cloud_stamps, path, lidar_topic)
     names = ("camera", "lidar") if not others else (camera.frame, "lidar")
-    pairs, report = _pairs(images, clouds, tol, names, path)
+    pairs, report = _pairs(image_stamps, cloud_stamps, tol, names, path)
     reports = [report]
     # Every further camera pairs with camera 0's kept images; a sweep is used when every
-    # camera of the rig has an image of it.
-    per_camera: list[dict[int, Image]] = []
+    # camera of the rig has an image of it. per_camera: pair -> that camera's image index.
+    per_camera: list[dict[int, int]] = []
     for topic, cam in others:
-        imgs = _images(path, topic, cam, stamp)
-        _, rep = pair_messages([img for img, _ in pairs], imgs, tol,
-                               names=(camera.frame, cam.frame))
+        _, rep = pair_messages([img for img, _ in pairs], _image_stamps(path, topic, cam, stamp),
+                               tol, names=(camera.frame, cam.frame))
         reports.append(rep)
-        per_camera.append({int(i): imgs[int(j)] for i, j in rep.pairs})
-    keep = [k for k in range(len(pairs)) if all(k in m for m in per_camera)]
-    if not keep:
+        per_camera.append({int(i): int(j) for i, j in rep.pairs})
+    usable = [k for k in range(len(pairs)) if all(k in m for m in per_camera)]
+    if not usable:
         raise InsufficientDataError(
             f"{path}: no sweep has an image from every camera of the rig within {tol} s; "
             "check the camera topics, or raise --sync-tolerance"
         )
-    clouds_kept = [pairs[k][1] for k in keep]
-    images_kept = [(pairs[k][0], *(m[k] for m in per_camera)) for k in keep]
+    keep = [usable[i] for i in select_frames(options, len(usable), DEFAULT_MAX_FRAMES)]
+    frames_note = _frames_note(options, len(keep), len(usable))
+    clouds = _decode(path, lidar_topic, [int(report.pairs[k][1]) for k in keep],
+                     lambda idx: rosbag.read_clouds(path, lidar_topic, stamp=stamp, keep=idx))
+    clouds_kept = [clouds[int(report.pairs[k][1])] for k in keep]
+    shots = [_decoded_images(path, cam_topic, camera, stamp,
+                             [int(report.pairs[k][0]) for k in keep])]
+    shots += [_decoded_images(path, topic, cam, stamp, [m[k] for k in keep])
+              for (topic, cam), m in zip(others, per_camera, strict=True)]
+    images_kept = [tuple(shot[n] for shot in shots) for n in range(len(keep))]
     motions: list[tuple[np.ndarray, ...] | None] = [None] * len(keep)
     deskew = _lidar_trajectory(path, options, lidar_frame, stamp)
     deskew_note = None
@@ -281,6 +347,7 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
         f"{path.name} /tf_static" if nominal is not None else "",
     )
     object.__setattr__(obs, "deskew_report", deskew_note)
+    object.__setattr__(obs, "frames_report", frames_note)
     return _with_report(obs, report, reports)
 
 
@@ -464,6 +531,8 @@ _KIND_ONLY = {
     "base_frame": ("pushbroom-rig",),
     "trajectory": ("pushbroom-rig",),
     "trajectory_times": ("pushbroom-rig",),
+    "frames": ("scan-image",),
+    "max_frames": ("scan-image",),
     "target": ("lrf-target", "board-scan"),
     "sync_tolerance": tuple(DEFAULT_TOLERANCE),
 }
