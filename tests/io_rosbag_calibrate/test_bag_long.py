@@ -66,8 +66,9 @@ def _sweeps(obs: ScanImageObservations) -> list[int]:
     t = [f.cloud.stamp - decoded(0.0) for f in obs.frames]
     sweeps = [round(x / STEP) for x in t]
     assert all(abs(x - STEP * k) < 1e-6 for x, k in zip(t, sweeps, strict=True))
-    for f in obs.frames:
+    for f, k in zip(obs.frames, sweeps, strict=True):
         assert f.images[0].stamp == f.cloud.stamp
+        assert f.label == f"{k:04d}"  # the sweep's position on the lidar topic
     return sweeps
 
 

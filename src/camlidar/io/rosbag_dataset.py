@@ -318,28 +318,13 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
     deskew = _lidar_trajectory(path, options, lidar_frame, stamp)
     deskew_note = None
     if deskew is not None:
-        traj, source = deskew
-        shifts = []
-        for n, shot in enumerate(images_kept):
-            what = f"{path}: topic {lidar_topic!r}: sweep {n} (stamp {clouds_kept[n].stamp:.6f} s)"
-            clouds_kept[n], shift = deskew_with_trajectory(clouds_kept[n], traj, shot[0].stamp,
-                                                           what)
-            shifts.append(shift)
-            if others:
-                # Each further camera's image may come from another instant (cameras on
-                # separate clocks): the lidar's motion from camera 0's time to its own.
-                motions[n] = (np.eye(4), *(lidar_motion(traj, shot[0].stamp, img.stamp,
-                                                        f"{what}, camera {img.frame!r}")
-                                           for img in shot[1:]))
-        deskew_note = (f"{len(keep)} sweeps deskewed to their images' times with {source} "
-                       f"(points moved by up to {100 * max(shifts):.1f} cm)")
-        if others:
-            dt = max(abs(img.stamp - shot[0].stamp) for shot in images_kept for img in shot)
-            deskew_note += (f"; the rig's images are up to {1000 * dt:.1f} ms from camera "
-                            "0's, the lidar's motion to each one's time applied per camera")
+        clouds_kept, motions, deskew_note = _deskewed(
+            deskew, clouds_kept, images_kept, f"{path}: topic {lidar_topic!r}")
+    # labelled by the sweep's position on the lidar topic, so a frame can be found again
     frames = tuple(
-        ScanImageFrame(clouds_kept[n], images_kept[n], f"{n:04d}", motions[n])
-        for n in range(len(keep))
+        ScanImageFrame(clouds_kept[n], images_kept[n], f"{int(report.pairs[k][1]):04d}",
+                       motions[n])
+        for n, k in enumerate(keep)
     )
     nominal = _static(path, camera.frame, lidar_frame)
     obs = ScanImageObservations(
@@ -349,6 +334,33 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
     object.__setattr__(obs, "deskew_report", deskew_note)
     object.__setattr__(obs, "frames_report", frames_note)
     return _with_report(obs, report, reports)
+
+
+def _deskewed(
+    deskew: tuple[Trajectory, str], clouds: list[Any], shots: list[tuple[Image, ...]],
+    where: str,
+) -> tuple[list[Any], list[tuple[np.ndarray, ...] | None], str]:
+    """Each sweep deskewed to its camera-0 image's time and, for a rig, each further
+    camera's lidar motion from that time to its own image's; with the report line."""
+    traj, source = deskew
+    out, motions, shifts = [], [], []
+    for n, (cloud, shot) in enumerate(zip(clouds, shots, strict=True)):
+        what = f"{where}: sweep {n} (stamp {cloud.stamp:.6f} s)"
+        fixed, shift = deskew_with_trajectory(cloud, traj, shot[0].stamp, what)
+        out.append(fixed)
+        shifts.append(shift)
+        # A rig's further cameras may take their images at other instants (cameras on
+        # separate clocks): the lidar's motion from camera 0's time to each one's.
+        motions.append(None if len(shot) == 1 else (np.eye(4), *(
+            lidar_motion(traj, shot[0].stamp, img.stamp, f"{what}, camera {img.frame!r}")
+            for img in shot[1:])))
+    note = (f"{len(out)} sweeps deskewed to their images' times with {source} "
+            f"(points moved by up to {100 * max(shifts):.1f} cm)")
+    if len(shots[0]) > 1:
+        dt = max(abs(img.stamp - shot[0].stamp) for shot in shots for img in shot)
+        note += (f"; the rig's images are up to {1000 * dt:.1f} ms from camera 0's, the "
+                 "lidar's motion to each one's time applied per camera")
+    return out, motions, note
 
 
 def _lidar_trajectory(path: Path, options: Mapping[str, Any], lidar_frame: str,
