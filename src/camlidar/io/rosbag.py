@@ -313,16 +313,17 @@ def _laser_scan(msg: Any, topic: str, stamp: float, frame: str) -> LaserScan:
 
 def read_scans(
     path: str | Path, topic: str, *, frame: str | None = None, stamp: StampSource = "header",
-    time_range: tuple[float, float] | None = None,
+    time_range: tuple[float, float] | None = None, keep: Container[int] | None = None,
 ) -> list[LaserScan]:
     """``sensor_msgs/LaserScan`` messages as :class:`LaserScan`, in bag order.
 
     Beam ``i`` has bearing ``angle_min + i * angle_increment``; readings outside
     ``[range_min, range_max]`` become NaN (no return); ``point_times`` is
-    ``stamp + i * time_increment`` when the driver fills ``time_increment``.
+    ``stamp + i * time_increment`` when the driver fills ``time_increment``. ``keep``: only
+    the messages at these positions on the topic (see :func:`read_stamps`).
     """
     out = []
-    for _, msg, t_ns in _messages(path, topic, (LASER_SCAN,), time_range):
+    for _, msg, t_ns in _messages(path, topic, (LASER_SCAN,), time_range, keep):
         s = _stamp(msg, t_ns, stamp, topic)
         out.append(_laser_scan(msg, topic, s, _frame(msg.header.frame_id, frame, topic,
                                                      "header.frame_id")))
@@ -493,16 +494,16 @@ class MessageStamp:
     frame: str
 
 
-_STAMPED = {"cloud": (POINT_CLOUD2,), "image": (IMAGE, COMPRESSED_IMAGE)}
+_STAMPED = {"cloud": (POINT_CLOUD2,), "image": (IMAGE, COMPRESSED_IMAGE), "scan": (LASER_SCAN,)}
 
 
 def read_stamps(
     path: str | Path, topic: str, kind: str, *, stamp: StampSource = "header",
     time_range: tuple[float, float] | None = None,
 ) -> list[MessageStamp]:
-    """Stamp and ``header.frame_id`` of every ``kind`` (``"cloud"`` or ``"image"``) message
-    on ``topic``, in bag order: position ``k`` of this list is position ``k`` that
-    ``read_clouds(keep=...)`` / ``read_images(keep=...)`` take. Each message is
+    """Stamp and ``header.frame_id`` of every ``kind`` (``"cloud"``, ``"image"`` or
+    ``"scan"``) message on ``topic``, in bag order: position ``k`` of this list is position
+    ``k`` that ``read_clouds`` / ``read_images`` / ``read_scans`` take in ``keep``. Each message is
     deserialised and dropped, so a long recording costs no memory here."""
     out = []
     for _, msg, t_ns in _messages(path, topic, _STAMPED[kind], time_range):

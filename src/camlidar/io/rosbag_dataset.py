@@ -435,16 +435,22 @@ def _target(options: Mapping[str, Any], kind: str, what: str) -> Any:
 
 def _camera_and_sensor(
     path: Path, options: Mapping[str, Any], kind: str, stamp: Any, read: Any, sensor: str,
+    sensor_kind: str,
 ) -> tuple[Any, str, list[tuple[Any, Any]], SyncReport]:
-    """One camera's images paired with one sensor topic read by ``read``:
-    ``(camera, sensor frame, [(image, message)], report)``."""
+    """One camera's images paired with one sensor topic (``sensor_kind`` messages, read by
+    ``read``): ``(camera, sensor frame, [(image, message)], report)``. Paired by the stamps
+    first; only the paired images and messages are decoded."""
     ((cam_topic, camera),) = _cameras(path, options, kind, rig=False)
     lidar_topic = _text(options, "lidar_topic", True, kind)
     assert lidar_topic is not None
-    images = _images(path, cam_topic, camera, stamp)
-    msgs = read(path, lidar_topic, stamp=stamp)
-    frame = _one_frame(msgs, path, lidar_topic)
-    pairs, report = _pairs(images, msgs, _tolerance(options, kind), ("camera", sensor), path)
+    msg_stamps = rosbag.read_stamps(path, lidar_topic, sensor_kind, stamp=stamp)
+    frame = _one_frame(msg_stamps, path, lidar_topic)
+    _, report = _pairs(_image_stamps(path, cam_topic, camera, stamp), msg_stamps,
+                       _tolerance(options, kind), ("camera", sensor), path)
+    images = _decoded_images(path, cam_topic, camera, stamp, [int(i) for i, _ in report.pairs])
+    msgs = _decode(path, lidar_topic, [int(j) for _, j in report.pairs],
+                   lambda idx: read(path, lidar_topic, stamp=stamp, keep=idx))
+    pairs = [(img, msgs[int(j)]) for img, (_, j) in zip(images, report.pairs, strict=True)]
     return camera, frame, pairs, report
 
 
@@ -452,7 +458,7 @@ def _lrf_target(path: Path, options: Mapping[str, Any], stamp: Any) -> LrfTarget
     kind = "lrf-target"
     target = _target(options, kind, "the target YAML")
     camera, lrf_frame, pairs, report = _camera_and_sensor(
-        path, options, kind, stamp, rosbag.read_scans, "LRF")
+        path, options, kind, stamp, rosbag.read_scans, "LRF", "scan")
     snaps = tuple(LrfTargetSnapshot(scan, img, label=f"{k:04d}")
                   for k, (img, scan) in enumerate(pairs))
     obs = LrfTargetObservations(camera, target, snaps, lrf_frame=lrf_frame)
@@ -520,7 +526,7 @@ def _board_scan(path: Path, options: Mapping[str, Any], stamp: Any) -> BoardScan
     b = target.boards[0]
     board = CheckerboardSpec(b.cols, b.rows, b.square)
     camera, lidar_frame, pairs, report = _camera_and_sensor(
-        path, options, kind, stamp, rosbag.read_clouds, "lidar")
+        path, options, kind, stamp, rosbag.read_clouds, "lidar", "cloud")
     views = tuple(BoardScanView(img, cloud, f"{k:04d}") for k, (img, cloud) in enumerate(pairs))
     return _with_report(BoardScanObservations(camera, board, views, lidar_frame), report)
 
