@@ -105,7 +105,7 @@ def test_frames_and_max_frames_choose_which(long_bag: Path, monkeypatch: Any) ->
                                          "odometry_topic": ODOM, "frames": "0:3"})
 
 
-def test_the_command_says_which_sweeps_it_used(long_bag: Path, tmp_path: Path,
+def test_the_commands_say_which_sweeps_they_used(long_bag: Path, tmp_path: Path,
                                               capsys: Any) -> None:
     out = tmp_path / "r.yaml"
     rc = main(["calibrate", "mi", str(long_bag), "global_search=false", "--camera-topic", CAM,
@@ -114,3 +114,9 @@ def test_the_command_says_which_sweeps_it_used(long_bag: Path, tmp_path: Path,
     printed = capsys.readouterr().out
     assert "sync: kept 25 camera-lidar pairs" in printed
     assert "frames: using 4 of 25 sweeps, spread over the recording" in printed
+    # The report reads the bag the same way and says so too.
+    html = tmp_path / "r.html"
+    rc = main(["report", str(out), str(long_bag), "--camera-topic", CAM, "--lidar-topic",
+               CLOUD, "--data-option", "max_frames=4", "-o", str(html)])
+    assert rc == 0 and html.exists()
+    assert "frames: using 4 of 25 sweeps" in capsys.readouterr().out

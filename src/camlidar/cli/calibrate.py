@@ -25,7 +25,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from camlidar.cli.options import data_options, parse_key_values, read_config_file
+    from camlidar.cli.options import (
+        data_options,
+        parse_key_values,
+        print_read_notes,
+        read_config_file,
+    )
     from camlidar.errors import InputFormatError
     from camlidar.io.atomic import check_output_path
     from camlidar.io.calibration_file import load_result, save_result
@@ -43,13 +48,7 @@ def run(args: argparse.Namespace) -> int:
     if args.trajectory:
         options["trajectory"] = args.trajectory
     ds = load_dataset(args.data, options)
-    for sync in getattr(ds.observations, "sync_reports", ()):
-        for line in sync.summary().splitlines():
-            print(f"  sync: {line}")
-    for label, attr in (("frames", "frames_report"), ("deskew", "deskew_report")):
-        note = getattr(ds.observations, attr, None)
-        if note:
-            print(f"  {label}: {note}")
+    print_read_notes(ds.observations)
     if ds.kind not in method.observation_kinds:
         raise InputFormatError(
             f"method {method.name!r} calibrates {', '.join(method.observation_kinds)} data; "

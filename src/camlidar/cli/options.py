@@ -102,3 +102,16 @@ def method_kind(method_name: str) -> str | None:
 
     method = registered_methods().get(method_name)
     return method.observation_kinds[0] if method is not None else None
+
+
+def print_read_notes(observations: Any) -> None:
+    """Print how a foreign recording (a ROS bag) was read: the pairing reports, the frames
+    chosen and the deskewing, one indented line each, as every command that reads DATA
+    does."""
+    for sync in getattr(observations, "sync_reports", ()):
+        for line in sync.summary().splitlines():
+            print(f"  sync: {line}")
+    for label, attr in (("frames", "frames_report"), ("deskew", "deskew_report")):
+        note = getattr(observations, attr, None)
+        if note:
+            print(f"  {label}: {note}")

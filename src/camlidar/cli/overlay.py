@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from camlidar.cli.options import data_options, method_kind
+    from camlidar.cli.options import data_options, method_kind, print_read_notes
     from camlidar.errors import InputFormatError
     from camlidar.eval.overlay import draw_overlay, views_for
     from camlidar.io.atomic import check_output_path
@@ -27,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
     check_output_path(args.output)
     result = load_result(args.result)
     ds = load_dataset(args.data, data_options(args, method_kind(result.method)))
+    print_read_notes(ds.observations)
     views = views_for(ds.observations, result)
     if not 0 <= args.view < len(views):
         raise InputFormatError(f"--view {args.view}: the dataset has {len(views)} views")

@@ -44,7 +44,7 @@ def _command(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from camlidar.cli.options import data_options, method_kind
+    from camlidar.cli.options import data_options, method_kind, print_read_notes
     from camlidar.errors import InputFormatError
     from camlidar.eval.report import render_report
     from camlidar.io.atomic import check_output_path, write_text_atomic
@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     result = load_result(args.result)
     initial = load_result(args.init) if args.init else None
     ds = load_dataset(args.data, data_options(args, method_kind(result.method)))
+    print_read_notes(ds.observations)
     truth = load_result(args.truth) if args.truth else ds.truth
     from camlidar.eval.overlay import views_for
 
