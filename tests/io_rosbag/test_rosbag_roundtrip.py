@@ -315,3 +315,34 @@ def test_time_range(bag: tuple[Path, Truth, str]) -> None:
     assert [s.stamp for s in scans] == [_sec(1), _sec(2)]
     with pytest.raises(InputFormatError, match="time_range"):
         rosbag.read_scans(path, "/scan", time_range=(2.0, 1.0))
+
+
+def test_stamps_from_the_header_bytes(bag: tuple[Path, Truth, str], monkeypatch: Any) -> None:
+    """read_stamps parses each header from the serialised bytes (no message decoded) and
+    agrees with the full deserialisation; read_* take its positions in ``keep``."""
+    from rosbags.highlevel import AnyReader
+
+    path = bag[0]
+    want = {
+        "/points": [(c.stamp, c.frame) for c in rosbag.read_clouds(path, "/points")],
+        "/scan": [(s.stamp, s.frame) for s in rosbag.read_scans(path, "/scan")],
+        "/img/bayer": [(i.stamp, i.frame) for i in rosbag.read_images(path, "/img/bayer")],
+    }
+    calls = []
+    full = AnyReader.deserialize
+    monkeypatch.setattr(AnyReader, "deserialize",
+                        lambda self, raw, typ: calls.append(typ) or full(self, raw, typ))
+    got = {
+        "/points": rosbag.read_stamps(path, "/points", "cloud"),
+        "/scan": rosbag.read_stamps(path, "/scan", "scan"),
+        "/img/bayer": rosbag.read_stamps(path, "/img/bayer", "image"),
+    }
+    assert calls == []
+    for topic, stamps in got.items():
+        assert [(s.stamp, s.frame) for s in stamps] == want[topic], topic
+    # by bag time instead: the recording clock
+    bag_t = rosbag.read_stamps(path, "/points", "cloud", stamp="bag")
+    assert [s.stamp for s in bag_t] == [c.stamp for c in rosbag.read_clouds(
+        path, "/points", stamp="bag")]
+    (second,) = rosbag.read_clouds(path, "/points", keep={1})
+    assert second.stamp == want["/points"][1][0]

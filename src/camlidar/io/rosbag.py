@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import sqlite3
 import struct
-from collections.abc import Container, Iterator, Mapping, Sequence
+from collections.abc import Callable, Container, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
@@ -204,13 +204,15 @@ def _messages(
     path: str | Path, topic: str, msgtypes: Sequence[str],
     time_range: tuple[float, float] | None = None,
     keep: Container[int] | None = None,
+    decode: Callable[[Any, bytes, str], Any] | None = None,
 ) -> Iterator[tuple[str, Any, int]]:
     """``(msgtype, message, bag_time_ns)`` of every message on ``topic``, in bag order.
 
     ``time_range = (start, stop)`` keeps messages recorded in ``[start, stop)`` seconds of
     bag time (the recording clock, not the header stamps). ``keep``: only the messages at
     these positions (0 = the topic's first message in the window) are deserialised and
-    yielded — a long recording's other sweeps and images are never decoded.
+    yielded — a long recording's other sweeps and images are never decoded. ``decode``
+    ``(reader, raw bytes, msgtype)`` replaces the full deserialisation (:func:`_header`).
     """
     p = Path(path)
     errors = _reader_errors()
@@ -225,7 +227,8 @@ def _messages(
                 k += 1
                 if keep is not None and k not in keep:
                     continue
-                msg = reader.deserialize(raw, con.msgtype)
+                msg = (reader.deserialize(raw, con.msgtype) if decode is None
+                       else decode(reader, raw, con.msgtype))
             except StopIteration:
                 return
             except errors as exc:
@@ -261,7 +264,10 @@ def _stamp(msg: Any, t_ns: int, source: StampSource, topic: str) -> float:
     if source != "header":
         raise InputFormatError(f"stamp: expected 'header' or 'bag', got {source!r}")
     st = msg.header.stamp
-    sec, nsec = int(st.sec), int(st.nanosec)
+    return _header_seconds(int(st.sec), int(st.nanosec), topic)
+
+
+def _header_seconds(sec: int, nsec: int, topic: str) -> float:
     if sec == 0 and nsec == 0:
         raise InputFormatError(
             f"topic {topic!r}: header.stamp is zero; the driver did not stamp its messages "
@@ -505,11 +511,39 @@ def read_stamps(
     ``"scan"``) message on ``topic``, in bag order: position ``k`` of this list is position
     ``k`` that ``read_clouds`` / ``read_images`` / ``read_scans`` take in ``keep``. Each message is
     deserialised and dropped, so a long recording costs no memory here."""
+    if stamp not in ("header", "bag"):
+        raise InputFormatError(f"stamp: expected 'header' or 'bag', got {stamp!r}")
     out = []
-    for _, msg, t_ns in _messages(path, topic, _STAMPED[kind], time_range):
-        out.append(MessageStamp(_stamp(msg, t_ns, stamp, topic),
-                                _frame(msg.header.frame_id, None, topic, "header.frame_id")))
+    for _, (sec, nsec, frame_id), t_ns in _messages(path, topic, _STAMPED[kind], time_range,
+                                                    decode=_header):
+        s = t_ns * 1e-9 if stamp == "bag" else _header_seconds(sec, nsec, topic)
+        out.append(MessageStamp(s, _frame(frame_id, None, topic, "header.frame_id")))
     return _collect(out, path, topic)
+
+
+def _header(reader: Any, raw: bytes, msgtype: str) -> tuple[int, int, str]:
+    """``(sec, nanosec, frame_id)`` of a message whose first field is its ``std_msgs/Header``,
+    read from the serialised bytes: the stamps pass then costs no decoding of the clouds
+    and images (ROS 1: seq, sec, nsec, length-prefixed frame; ROS 2 CDR: 4-byte
+    encapsulation, sec, nanosec, length-prefixed NUL-terminated frame). Anything unexpected
+    falls back to the full deserialisation."""
+    try:
+        if reader.is2:
+            order = "<" if raw[1] == 1 else ">"  # CDR_LE / CDR_BE
+            sec, nsec, n = struct.unpack_from(order + "iII", raw, 4)
+            if n == 0 or 16 + n > len(raw) or raw[16 + n - 1] != 0:
+                raise ValueError
+            frame = raw[16:16 + n - 1]
+        else:
+            sec, nsec, n = struct.unpack_from("<III", raw, 4)
+            if 16 + n > len(raw):
+                raise ValueError
+            frame = raw[16:16 + n]
+        return int(sec), int(nsec), bytes(frame).decode("utf-8")
+    except (ValueError, IndexError, struct.error, UnicodeDecodeError):
+        msg = reader.deserialize(raw, msgtype)
+        st = msg.header.stamp
+        return int(st.sec), int(st.nanosec), str(msg.header.frame_id)
 
 
 # --- images -----------------------------------------------------------------------------
