@@ -509,8 +509,9 @@ def read_stamps(
 ) -> list[MessageStamp]:
     """Stamp and ``header.frame_id`` of every ``kind`` (``"cloud"``, ``"image"`` or
     ``"scan"``) message on ``topic``, in bag order: position ``k`` of this list is position
-    ``k`` that ``read_clouds`` / ``read_images`` / ``read_scans`` take in ``keep``. Each message is
-    deserialised and dropped, so a long recording costs no memory here."""
+    ``k`` that ``read_clouds`` / ``read_images`` / ``read_scans`` take in ``keep``. Only each
+    message's header is read (:func:`_header`), so a long recording costs neither decoding
+    nor memory here."""
     if stamp not in ("header", "bag"):
         raise InputFormatError(f"stamp: expected 'header' or 'bag', got {stamp!r}")
     out = []
