@@ -6,7 +6,9 @@ One function per kind of data: :func:`read_scans` (``sensor_msgs/LaserScan``),
 :func:`lookup_static_transform` (``tf2_msgs/TFMessage`` on ``/tf_static``, chains composed),
 :func:`read_transform_trajectory` (``/tf`` chains of moving and fixed transforms,
 interpolated like a tf lookup) and :func:`read_odometry`
-(``nav_msgs/Odometry``), plus :func:`list_topics`.
+(``nav_msgs/Odometry``), plus :func:`list_topics` and :func:`read_stamps` (every message's
+stamp and frame from its header alone, to pair a long recording before decoding the few
+messages used: the readers' ``keep``).
 
 ``path`` is a ROS 1 ``.bag`` file, a ROS 2 bag folder (``metadata.yaml`` + ``.db3`` or
 ``.mcap``), or a single ``.db3`` / ``.mcap`` file. Anything wrong with the input (missing
