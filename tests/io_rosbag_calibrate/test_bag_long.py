@@ -61,14 +61,15 @@ def _opts(**extra: Any) -> dict[str, Any]:
     return {"kind": "scan-image", "camera_topic": CAM, "lidar_topic": CLOUD, **extra}
 
 
-def _sweeps(obs: ScanImageObservations) -> list[int]:
-    """Which of the 25 sweeps each frame is (from its stamp)."""
+def _sweeps(obs: ScanImageObservations, first: int = 0) -> list[int]:
+    """Which of the 25 sweeps each frame is (from its stamp); ``first``: the first sweep
+    read (time_range), from which the labels count."""
     t = [f.cloud.stamp - decoded(0.0) for f in obs.frames]
     sweeps = [round(x / STEP) for x in t]
     assert all(abs(x - STEP * k) < 1e-6 for x, k in zip(t, sweeps, strict=True))
     for f, k in zip(obs.frames, sweeps, strict=True):
         assert f.images[0].stamp == f.cloud.stamp
-        assert f.label == f"{k:04d}"  # the sweep's position on the lidar topic
+        assert f.label == f"{k - first:04d}"  # the sweep's position among those read
     return sweeps
 
 
@@ -120,3 +121,18 @@ def test_the_commands_say_which_sweeps_they_used(long_bag: Path, tmp_path: Path,
                CLOUD, "--data-option", "max_frames=4", "-o", str(html)])
     assert rc == 0 and html.exists()
     assert "frames: using 4 of 25 sweeps" in capsys.readouterr().out
+
+
+def test_time_range_reads_only_that_part_of_the_recording(long_bag: Path,
+                                                          monkeypatch: Any) -> None:
+    calls = _counting(monkeypatch)
+    # seconds from the bag's first message (here sweep 0): sweeps at 2.0 ... 5.5 s
+    obs = read_bag_observations(long_bag, _opts(time_range="2:6"))
+    assert _sweeps(obs, first=4) == list(range(4, 12)) and calls == {"cloud": 8, "image": 8}
+    assert obs.sync_report.kept == 8 and obs.frames_report is None
+    assert _sweeps(read_bag_observations(long_bag, _opts(time_range=":1.2"))) == [0, 1, 2]
+    late = read_bag_observations(long_bag, _opts(time_range=[11.5, None]))
+    assert _sweeps(late, first=23) == [23, 24]
+    for bad in ("6:2", "a:b", "-1:3"):
+        with pytest.raises(InputFormatError, match="option time_range"):
+            read_bag_observations(long_bag, _opts(time_range=bad))

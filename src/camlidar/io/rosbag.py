@@ -47,6 +47,7 @@ from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 __all__ = [
     "BagTopic",
     "MessageStamp",
+    "bag_start_time",
     "list_topics",
     "lookup_static_transform",
     "read_camera_info",
@@ -159,6 +160,12 @@ def _open(path: str | Path) -> Iterator[Any]:
     finally:
         with suppress(*errors):
             reader.close()
+
+
+def bag_start_time(path: str | Path) -> float:
+    """Recording time of the bag's first message, seconds (the clock ``time_range`` uses)."""
+    with _open(path) as reader:
+        return int(reader.start_time) * 1e-9
 
 
 def _describe_topics(reader: Any) -> str:

@@ -42,6 +42,10 @@ method's kind). Options (all strings unless noted):
 ``sync_tolerance``
     seconds (float) within which an image and a sweep/scan pair up; default per kind
     (:data:`DEFAULT_TOLERANCE`).
+``time_range``
+    ``"a:b"`` seconds from the bag's first message (either end may be left out): only the
+    images, sweeps and scans recorded then are read (poses are read whole). For every kind;
+    a long recording's part, e.g. for the motion methods, which use consecutive frames.
 ``frames``, ``max_frames``
     scan-image: which of the paired sweeps to use (:mod:`camlidar.io.frame_selection`, as
     for KITTI: ``frames=0:200:10``, ``max_frames=10`` spread over them); without either, at
@@ -65,8 +69,9 @@ also carries ``frames_report`` (which sweeps were used, when not all) and ``desk
 from __future__ import annotations
 
 from collections.abc import Callable, Container, Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -97,7 +102,7 @@ DEFAULT_TOLERANCE = {"scan-image": 0.05, "motion-lrf": 0.02, "lrf-target": 0.1,
 BAG_KINDS = ("scan-image", "motion-lrf", "lrf-target", "board-scan", "pushbroom-rig")
 _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometry_topic",
             "sync_tolerance", "target", "stamp", "world_frame", "base_frame", "trajectory",
-            "trajectory_times", "frames", "max_frames"}
+            "trajectory_times", "frames", "max_frames", "time_range"}
 # scan-image: the sweeps used when neither frames nor max_frames is given, spread over the
 # recording (README, "Which frames": 10-20 frames spread over a drive reach the targets;
 # every sweep of a long bag would cost minutes and gigabytes for nothing).
@@ -167,12 +172,12 @@ def _cameras(path: Path, options: Mapping[str, Any], kind: str,
     return out
 
 
-def _images(path: Path, topic: str, camera: Any, stamp: Any,
+def _images(path: Path, topic: str, camera: Any, rd: _Read,
             keep: Container[int] | None = None) -> list[Image]:
     """Images of ``topic`` (those at positions ``keep``), named after the camera
     (CameraInfo's frame); frames and sizes must match."""
     out = []
-    for img in rosbag.read_images(path, topic, stamp=stamp, keep=keep):
+    for img in rosbag.read_images(path, topic, **rd.sensors, keep=keep):
         _check_image_frame(path, topic, img.frame, camera)
         if img.shape != (camera.height, camera.width):
             raise InputFormatError(
@@ -191,9 +196,9 @@ def _check_image_frame(path: Path, topic: str, frame: str, camera: Any) -> None:
         )
 
 
-def _image_stamps(path: Path, topic: str, camera: Any, stamp: Any) -> list[Any]:
+def _image_stamps(path: Path, topic: str, camera: Any, rd: _Read) -> list[Any]:
     """Stamps (:class:`~camlidar.io.rosbag.MessageStamp`) of every image on ``topic``."""
-    out = rosbag.read_stamps(path, topic, "image", stamp=stamp)
+    out = rosbag.read_stamps(path, topic, "image", **rd.sensors)
     for st in out:
         _check_image_frame(path, topic, st.frame, camera)
     return out
@@ -212,11 +217,11 @@ def _decode(path: Path, topic: str, positions: list[int],
     return dict(zip(wanted, got, strict=True))
 
 
-def _decoded_images(path: Path, topic: str, camera: Any, stamp: Any,
+def _decoded_images(path: Path, topic: str, camera: Any, rd: _Read,
                     positions: list[int]) -> list[Image]:
     """Camera ``topic``'s images at ``positions`` (one per kept frame), decoded."""
     by_pos = _decode(path, topic, positions,
-                     lambda idx: _images(path, topic, camera, stamp, keep=idx))
+                     lambda idx: _images(path, topic, camera, rd, keep=idx))
     return [by_pos[p] for p in positions]
 
 
@@ -274,7 +279,7 @@ def _rig_mounting(path: Path, cams: list[tuple[str, Any]], body: str) -> list[An
     return out
 
 
-def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImageObservations:
+def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageObservations:
     kind = "scan-image"
     cams = _cameras(path, options, kind, rig=True)
     lidar_topic = _text(options, "lidar_topic", True, kind)
@@ -284,8 +289,8 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
     T_cam_rig = _rig_mounting(path, cams, camera.frame)
     # Pair by the stamps first and decode only the sweeps and images used: a long recording
     # has thousands of sweeps, of which 10-20 spread over it are what the methods need.
-    image_stamps = _image_stamps(path, cam_topic, camera, stamp)
-    cloud_stamps = rosbag.read_stamps(path, lidar_topic, "cloud", stamp=stamp)
+    image_stamps = _image_stamps(path, cam_topic, camera, rd)
+    cloud_stamps = rosbag.read_stamps(path, lidar_topic, "cloud", **rd.sensors)
     lidar_frame = _one_frame(cloud_stamps, path, lidar_topic)
     names = ("camera", "lidar") if not others else (camera.frame, "lidar")
     pairs, report = _pairs(image_stamps, cloud_stamps, tol, names, path)
@@ -294,7 +299,7 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
     # camera of the rig has an image of it. per_camera: pair -> that camera's image index.
     per_camera: list[dict[int, int]] = []
     for topic, cam in others:
-        _, rep = pair_messages([img for img, _ in pairs], _image_stamps(path, topic, cam, stamp),
+        _, rep = pair_messages([img for img, _ in pairs], _image_stamps(path, topic, cam, rd),
                                tol, names=(camera.frame, cam.frame))
         reports.append(rep)
         per_camera.append({int(i): int(j) for i, j in rep.pairs})
@@ -307,15 +312,15 @@ def _scan_image(path: Path, options: Mapping[str, Any], stamp: Any) -> ScanImage
     keep = [usable[i] for i in select_frames(options, len(usable), DEFAULT_MAX_FRAMES)]
     frames_note = _frames_note(options, len(keep), len(usable))
     clouds = _decode(path, lidar_topic, [int(report.pairs[k][1]) for k in keep],
-                     lambda idx: rosbag.read_clouds(path, lidar_topic, stamp=stamp, keep=idx))
+                     lambda idx: rosbag.read_clouds(path, lidar_topic, **rd.sensors, keep=idx))
     clouds_kept = [clouds[int(report.pairs[k][1])] for k in keep]
-    shots = [_decoded_images(path, cam_topic, camera, stamp,
+    shots = [_decoded_images(path, cam_topic, camera, rd,
                              [int(report.pairs[k][0]) for k in keep])]
-    shots += [_decoded_images(path, topic, cam, stamp, [m[k] for k in keep])
+    shots += [_decoded_images(path, topic, cam, rd, [m[k] for k in keep])
               for (topic, cam), m in zip(others, per_camera, strict=True)]
     images_kept = [tuple(shot[n] for shot in shots) for n in range(len(keep))]
     motions: list[tuple[np.ndarray, ...] | None] = [None] * len(keep)
-    deskew = _lidar_trajectory(path, options, lidar_frame, stamp)
+    deskew = _lidar_trajectory(path, options, lidar_frame, rd)
     deskew_note = None
     if deskew is not None:
         clouds_kept, motions, deskew_note = _deskewed(
@@ -364,24 +369,24 @@ def _deskewed(
 
 
 def _lidar_trajectory(path: Path, options: Mapping[str, Any], lidar_frame: str,
-                      stamp: Any) -> tuple[Trajectory, str] | None:
+                      rd: _Read) -> tuple[Trajectory, str] | None:
     """scan-image: the lidar's poses for deskewing and where they came from, or ``None``
     (no ``odometry_topic`` or ``world_frame``: the sweeps are used as recorded)."""
     kind = "scan-image"
     odo = _text(options, "odometry_topic", False, kind)
     if odo is not None:
-        return _odometry(path, odo, lidar_frame, stamp), f"odometry {odo!r}"
+        return _odometry(path, odo, lidar_frame, rd), f"odometry {odo!r}"
     world = _text(options, "world_frame", False, kind)
     if world is not None:
-        return (rosbag.read_transform_trajectory(path, world, lidar_frame, stamp=stamp),
+        return (rosbag.read_transform_trajectory(path, world, lidar_frame, stamp=rd.stamp),
                 f"/tf poses in {world!r}")
     return None
 
 
-def _odometry(path: Path, topic: str, lrf_frame: str | None, stamp: Any) -> Trajectory:
+def _odometry(path: Path, topic: str, lrf_frame: str | None, rd: _Read) -> Trajectory:
     """Odometry re-expressed as poses of the LRF's (or lidar's) frame (via ``/tf_static``
     when needed)."""
-    traj = rosbag.read_odometry(path, topic, stamp=stamp)
+    traj = rosbag.read_odometry(path, topic, stamp=rd.stamp)
     if lrf_frame is None or traj.body == lrf_frame:
         return traj
     T_body_lrf = _static(path, traj.body, lrf_frame)
@@ -393,29 +398,29 @@ def _odometry(path: Path, topic: str, lrf_frame: str | None, stamp: Any) -> Traj
     return Trajectory(traj.stamps, traj.T_world_body @ T_body_lrf, traj.world, lrf_frame)
 
 
-def _motion_lrf(path: Path, options: Mapping[str, Any], stamp: Any) -> MotionLrfObservations:
+def _motion_lrf(path: Path, options: Mapping[str, Any], rd: _Read) -> MotionLrfObservations:
     kind = "motion-lrf"
     ((cam_topic, camera),) = _cameras(path, options, kind, rig=False)
     odo_topic = _text(options, "odometry_topic", False, kind)
     world = _text(options, "world_frame", False, kind)
     lidar_topic = _text(options, "lidar_topic", odo_topic is None and world is None, kind)
-    images = _images(path, cam_topic, camera, stamp)
+    images = _images(path, cam_topic, camera, rd)
     scans: list[Any] = []
     report = None
     lrf_frame = None
     if lidar_topic is not None:
-        all_scans = rosbag.read_scans(path, lidar_topic, stamp=stamp)
+        all_scans = rosbag.read_scans(path, lidar_topic, **rd.sensors)
         lrf_frame = _one_frame(all_scans, path, lidar_topic)
         pairs, report = _pairs(images, all_scans, _tolerance(options, kind),
                                ("camera", "LRF"), path)
         images = [img for img, _ in pairs]
         scans = [scan for _, scan in pairs]
-    odometry = _odometry(path, odo_topic, lrf_frame, stamp) if odo_topic else None
+    odometry = _odometry(path, odo_topic, lrf_frame, rd) if odo_topic else None
     if odometry is None and world is not None:
         if lrf_frame is None:
             raise InputFormatError("ROS bag (motion-lrf): --world-frame needs --lidar-topic "
                                    "(the trajectory is of the LRF's frame)")
-        odometry = rosbag.read_transform_trajectory(path, world, lrf_frame, stamp=stamp)
+        odometry = rosbag.read_transform_trajectory(path, world, lrf_frame, stamp=rd.stamp)
     if lrf_frame is None:
         lrf_frame = odometry.body if odometry is not None else "lrf"
     obs = MotionLrfObservations(camera=camera, images=tuple(images), scans=tuple(scans),
@@ -434,7 +439,7 @@ def _target(options: Mapping[str, Any], kind: str, what: str) -> Any:
 
 
 def _camera_and_sensor(
-    path: Path, options: Mapping[str, Any], kind: str, stamp: Any, read: Any, sensor: str,
+    path: Path, options: Mapping[str, Any], kind: str, rd: _Read, read: Any, sensor: str,
     sensor_kind: str,
 ) -> tuple[Any, str, list[tuple[Any, Any]], SyncReport]:
     """One camera's images paired with one sensor topic (``sensor_kind`` messages, read by
@@ -443,43 +448,43 @@ def _camera_and_sensor(
     ((cam_topic, camera),) = _cameras(path, options, kind, rig=False)
     lidar_topic = _text(options, "lidar_topic", True, kind)
     assert lidar_topic is not None
-    msg_stamps = rosbag.read_stamps(path, lidar_topic, sensor_kind, stamp=stamp)
+    msg_stamps = rosbag.read_stamps(path, lidar_topic, sensor_kind, **rd.sensors)
     frame = _one_frame(msg_stamps, path, lidar_topic)
-    _, report = _pairs(_image_stamps(path, cam_topic, camera, stamp), msg_stamps,
+    _, report = _pairs(_image_stamps(path, cam_topic, camera, rd), msg_stamps,
                        _tolerance(options, kind), ("camera", sensor), path)
-    images = _decoded_images(path, cam_topic, camera, stamp, [int(i) for i, _ in report.pairs])
+    images = _decoded_images(path, cam_topic, camera, rd, [int(i) for i, _ in report.pairs])
     msgs = _decode(path, lidar_topic, [int(j) for _, j in report.pairs],
-                   lambda idx: read(path, lidar_topic, stamp=stamp, keep=idx))
+                   lambda idx: read(path, lidar_topic, **rd.sensors, keep=idx))
     pairs = [(img, msgs[int(j)]) for img, (_, j) in zip(images, report.pairs, strict=True)]
     return camera, frame, pairs, report
 
 
-def _lrf_target(path: Path, options: Mapping[str, Any], stamp: Any) -> LrfTargetObservations:
+def _lrf_target(path: Path, options: Mapping[str, Any], rd: _Read) -> LrfTargetObservations:
     kind = "lrf-target"
     target = _target(options, kind, "the target YAML")
     camera, lrf_frame, pairs, report = _camera_and_sensor(
-        path, options, kind, stamp, rosbag.read_scans, "LRF", "scan")
+        path, options, kind, rd, rosbag.read_scans, "LRF", "scan")
     snaps = tuple(LrfTargetSnapshot(scan, img, label=f"{k:04d}")
                   for k, (img, scan) in enumerate(pairs))
     obs = LrfTargetObservations(camera, target, snaps, lrf_frame=lrf_frame)
     return _with_report(obs, report)
 
 
-def _pushbroom(path: Path, options: Mapping[str, Any], stamp: Any) -> PushbroomObservations:
+def _pushbroom(path: Path, options: Mapping[str, Any], rd: _Read) -> PushbroomObservations:
     kind = "pushbroom-rig"
     cams = _cameras(path, options, kind, rig=True)
     lidar_topic = _text(options, "lidar_topic", True, kind)
     assert lidar_topic is not None
-    scans = rosbag.read_scans(path, lidar_topic, stamp=stamp)
+    scans = rosbag.read_scans(path, lidar_topic, **rd.sensors)
     lrf_frame = _one_frame(scans, path, lidar_topic)
-    traj = _vehicle_trajectory(path, options, stamp)
+    traj = _vehicle_trajectory(path, options, rd)
     T_cam_base = _rig_mounting(path, cams, traj.body)
     rig = CameraRig(
         cameras={c.frame: c for _, c in cams},
         T_cam_rig={c.frame: T for (_, c), T in zip(cams, T_cam_base, strict=True)},
         rig_frame=traj.body,
     )
-    images = tuple(tuple(_images(path, topic, cam, stamp)) for topic, cam in cams)
+    images = tuple(tuple(_images(path, topic, cam, rd)) for topic, cam in cams)
     drive = PushbroomDrive(traj, images, tuple(scans))
     # A mounting of the LRF on /tf_static (via the base or directly) is the starting guess.
     nominal = _static(path, cams[0][1].frame, lrf_frame)
@@ -488,7 +493,7 @@ def _pushbroom(path: Path, options: Mapping[str, Any], stamp: Any) -> PushbroomO
     return _with_report(obs, None)
 
 
-def _vehicle_trajectory(path: Path, options: Mapping[str, Any], stamp: Any) -> Trajectory:
+def _vehicle_trajectory(path: Path, options: Mapping[str, Any], rd: _Read) -> Trajectory:
     """Poses ``T_world_base`` of a push-broom drive: pose file, odometry or ``/tf``."""
     kind = "pushbroom-rig"
     base = _text(options, "base_frame", False, kind)
@@ -500,7 +505,7 @@ def _vehicle_trajectory(path: Path, options: Mapping[str, Any], stamp: Any) -> T
                               body=base or "base_link")
     odo = _text(options, "odometry_topic", False, kind)
     if odo is not None:
-        traj = rosbag.read_odometry(path, odo, stamp=stamp)
+        traj = rosbag.read_odometry(path, odo, stamp=rd.stamp)
         if base is not None and traj.body != base:
             raise InputFormatError(
                 f"{path}: topic {odo!r}: odometry is of {traj.body!r}, not base_frame {base!r}"
@@ -508,14 +513,14 @@ def _vehicle_trajectory(path: Path, options: Mapping[str, Any], stamp: Any) -> T
         return traj
     world = _text(options, "world_frame", False, kind)
     if world is not None:
-        return rosbag.read_transform_trajectory(path, world, base or "base_link", stamp=stamp)
+        return rosbag.read_transform_trajectory(path, world, base or "base_link", stamp=rd.stamp)
     raise InputFormatError(
         "ROS bag (pushbroom-rig): the vehicle poses are needed: give --odometry-topic, "
         "--world-frame (poses from /tf) or --trajectory FILE"
     )
 
 
-def _board_scan(path: Path, options: Mapping[str, Any], stamp: Any) -> BoardScanObservations:
+def _board_scan(path: Path, options: Mapping[str, Any], rd: _Read) -> BoardScanObservations:
     kind = "board-scan"
     target = _target(options, kind, "a checkerboard target YAML")
     if target.kind != "checkerboard":
@@ -526,7 +531,7 @@ def _board_scan(path: Path, options: Mapping[str, Any], stamp: Any) -> BoardScan
     b = target.boards[0]
     board = CheckerboardSpec(b.cols, b.rows, b.square)
     camera, lidar_frame, pairs, report = _camera_and_sensor(
-        path, options, kind, stamp, rosbag.read_clouds, "lidar", "cloud")
+        path, options, kind, rd, rosbag.read_clouds, "lidar", "cloud")
     views = tuple(BoardScanView(img, cloud, f"{k:04d}") for k, (img, cloud) in enumerate(pairs))
     return _with_report(BoardScanObservations(camera, board, views, lidar_frame), report)
 
@@ -540,6 +545,22 @@ def _with_report(obs: Any, report: SyncReport | None,
                        tuple(reports) if reports is not None else
                        (() if report is None else (report,)))
     return obs
+
+
+@dataclass(frozen=True)
+class _Read:
+    """How a builder reads its topics: the stamp source and, with option ``time_range``,
+    the window of recording time its sensor messages (images, sweeps, scans) come from.
+    Poses (odometry, ``/tf``) are read whole: interpolating near the window's ends needs
+    the poses beyond them."""
+
+    stamp: rosbag.StampSource
+    window: tuple[float, float] | None = None
+
+    @property
+    def sensors(self) -> dict[str, Any]:
+        """Keyword arguments of the rosbag readers of sensor messages."""
+        return {"stamp": self.stamp, "time_range": self.window}
 
 
 # Options only some kinds read.
@@ -588,7 +609,30 @@ def read_bag_observations(path: str | Path, options: Mapping[str, Any]) -> Any:
     stamp = str(options.get("stamp", "header"))
     if stamp not in ("header", "bag"):
         raise InputFormatError(f"stamp: expected 'header' or 'bag', got {stamp!r}")
-    return _BUILDERS[str(kind)](p, options, stamp)
+    window = _time_window(p, options.get("time_range"))
+    return _BUILDERS[str(kind)](p, options, _Read(cast(rosbag.StampSource, stamp), window))
+
+
+def _time_window(path: Path, value: Any) -> tuple[float, float] | None:
+    """Option ``time_range`` (``"a:b"`` or ``[a, b]``, seconds from the bag's first message,
+    either end may be left out) as a window of recording time, or None."""
+    if value is None or value == "":
+        return None
+    try:
+        if isinstance(value, (list, tuple)) and len(value) == 2:
+            lo_s, hi_s = value
+        else:
+            lo_s, hi_s = str(value).split(":")
+        lo = 0.0 if lo_s is None or not str(lo_s).strip() else float(lo_s)
+        hi = float("inf") if hi_s is None or not str(hi_s).strip() else float(hi_s)
+    except (TypeError, ValueError):
+        raise InputFormatError(
+            f"option time_range: expected 'a:b' seconds from the bag's start, got {value!r}"
+        ) from None
+    if not (lo >= 0.0 and hi > lo):  # NaN fails too
+        raise InputFormatError(f"option time_range: need 0 <= a < b, got {value!r}")
+    start = rosbag.bag_start_time(path)
+    return start + lo, start + min(hi, 1e9)  # an open end: any recording's length
 
 
 # One format for every kind a bag can hold: the caller names the kind in options["kind"].
