@@ -116,6 +116,12 @@ def test_reader_builds_kind_from_options(tmp_path: Path, motion: Any) -> None:
     # Without a lidar topic: images and odometry only, nothing paired.
     assert len(obs.images) == 6 and obs.scans == () and obs.sync_report is None
     assert obs.odometry.body == "lrf" and obs.camera.frame == "cam0"
+    # A part of the recording (images every 1/3 s from the bag's start): the images of
+    # [0.5, 1.2) s, the odometry whole.
+    part = read_bag_observations(bag, {"kind": "motion-lrf", "camera_topic": CAM,
+                                       "odometry_topic": ODOM, "time_range": "0.5:1.2"})
+    assert [img.stamp for img in part.images] == [img.stamp for img in obs.images[2:4]]
+    assert np.array_equal(part.odometry.stamps, obs.odometry.stamps)
     with pytest.raises(InputFormatError, match="kind=KIND"):
         read_bag_observations(bag, {"camera_topic": CAM})
     with pytest.raises(InputFormatError, match="--lidar-topic"):
