@@ -239,8 +239,7 @@ def simulate_spinning_lidar(
             delay = float(camera_delay) if c > 0 else 0.0
             # where the car is when this camera fires (planar motion, as through the sweep)
             T_world_lidar_c = T_world_lidar if delay == 0.0 else (
-                T_world_lidar @ se3.transform_from_xyz_rpy(
-                    [speed * delay, 0.0, 0.0, 0.0, 0.0, yaw_rate * delay]))
+                T_world_lidar @ _planar_motion(speed, yaw_rate, delay))
             T_world_cam = rig.T_world_cam(T_world_lidar_c, c)
             img, _ = render(
                 rig.world,
@@ -264,6 +263,12 @@ def simulate_spinning_lidar(
     return _dataset(rig, frames, nominal, meta)
 
 
+def _planar_motion(speed: float, yaw_rate: float, dt: float) -> F64:
+    """(4, 4) the car's (lidar's) pose ``dt`` seconds on, in its pose now: ``speed * dt``
+    along its x, turned ``yaw_rate * dt`` about its z."""
+    return se3.transform_from_xyz_rpy([speed * dt, 0.0, 0.0, 0.0, 0.0, yaw_rate * dt])
+
+
 def _moving_sweep(rig: _Rig, T_world_lidar: F64, speed: float, yaw_rate: float,
                   rng: np.random.Generator, stamp: float) -> PointCloud:
     """One revolution while the car moves (module docstring): the lidar faces forward at
@@ -272,10 +277,7 @@ def _moving_sweep(rig: _Rig, T_world_lidar: F64, speed: float, yaw_rate: float,
     rev = rig.model.revolution_s
     t_forward = stamp + 0.5 * rev
     t = np.linspace(stamp - 0.01, stamp + rev + 0.01, 61)  # covers the sweep; planar motion
-    poses = np.array([
-        T_world_lidar @ se3.transform_from_xyz_rpy([speed * d, 0.0, 0.0, 0.0, 0.0, yaw_rate * d])
-        for d in t - t_forward
-    ])
+    poses = np.array([T_world_lidar @ _planar_motion(speed, yaw_rate, d) for d in t - t_forward])
     # The sensor mounted turned half round: its sweep, which starts at its own azimuth 0,
     # starts behind the car; its points are turned back into the lidar frame.
     R_half = se3.transform_from_xyz_rpy([0.0, 0.0, 0.0, 0.0, 0.0, np.pi])
