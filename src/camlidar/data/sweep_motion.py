@@ -81,9 +81,10 @@ def deskew_with_trajectory(cloud: PointCloud, T_world_lidar: Trajectory, t_ref: 
     times, index = np.unique(cloud.time, return_inverse=True)
     _check_covered(T_world_lidar, min(float(times.min(initial=t_ref)), t_ref),
                    max(float(times.max(initial=t_ref)), t_ref), what, "its points and image")
-    # One pose per distinct firing time (a spinning lidar fires its lasers together).
-    T_ref_i = np.einsum("ij,njk->nik", se3.inverse(T_world_lidar.interpolate(t_ref)),
-                        T_world_lidar.interpolate(times))
+    # One pose per distinct firing time (a spinning lidar fires its lasers together), and
+    # the reference's, in one interpolation.
+    T = T_world_lidar.interpolate(np.r_[t_ref, times])
+    T_ref_i = np.einsum("ij,njk->nik", se3.inverse(T[0]), T[1:])
     R, t = T_ref_i[index, :3, :3], T_ref_i[index, :3, 3]
     xyz = np.einsum("nij,nj->ni", R, cloud.xyz) + t
     shift = float(np.max(np.linalg.norm(xyz - cloud.xyz, axis=1))) if len(cloud) else 0.0
@@ -97,8 +98,8 @@ def lidar_motion(T_world_lidar: Trajectory, t_from: float, t_to: float,
     into the lidar frame at ``t_to`` (the same poses and checks as
     :func:`deskew_with_trajectory`)."""
     _check_covered(T_world_lidar, min(t_from, t_to), max(t_from, t_to), what, "its times")
-    return np.asarray(se3.inverse(T_world_lidar.interpolate(t_to))
-                      @ T_world_lidar.interpolate(t_from), dtype=np.float64)
+    T_to, T_from = T_world_lidar.interpolate(np.array([t_to, t_from]))
+    return np.asarray(se3.inverse(T_to) @ T_from, dtype=np.float64)
 
 
 def _check_covered(T_world_lidar: Trajectory, first: float, last: float, what: str,
