@@ -215,6 +215,18 @@ def cam_topics(k: int) -> tuple[str, str]:
     return f"/cam{k}/image_raw", f"/cam{k}/camera_info"
 
 
+def camera_records(m: Msgs, cameras: Any, images: Any) -> list[tuple[str, str, int, Any]]:
+    """The CameraInfo and Image records of one frame's images, camera k on ``cam_topics(k)``."""
+    recs: list[tuple[str, str, int, Any]] = []
+    for k, (cam, img) in enumerate(zip(cameras, images, strict=True)):
+        image, info = cam_topics(k)
+        recs.append((info, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
+                     _info_msg(m, cam, img.stamp)))
+        recs.append((image, "sensor_msgs/msg/Image", stamp_ns(img.stamp),
+                     _image_msg(m, img, False)))
+    return recs
+
+
 def write_rig_scan_image_bag(base: Path, storage: str, obs: ScanImageObservations,
                              link: bool = True, extra_image_at: float | None = None) -> Path:
     """Every camera's images and CameraInfo, the sweeps, the rig and the nominal on /tf_static.
@@ -231,12 +243,7 @@ def write_rig_scan_image_bag(base: Path, storage: str, obs: ScanImageObservation
     recs: list[tuple[str, str, int, Any]] = [
         ("/tf_static", "tf2_msgs/msg/TFMessage", stamp_ns(0.0), m.tf_message(tf))]
     for fr in obs.frames:
-        for k, (cam, img) in enumerate(zip(obs.cameras, fr.images, strict=True)):
-            image, info = cam_topics(k)
-            recs.append((info, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
-                         _info_msg(m, cam, img.stamp)))
-            recs.append((image, "sensor_msgs/msg/Image", stamp_ns(img.stamp),
-                         _image_msg(m, img, False)))
+        recs += camera_records(m, obs.cameras, fr.images)
         recs.append((CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns(fr.cloud.stamp),
                      _cloud_msg(m, fr.cloud)))
     if extra_image_at is not None:

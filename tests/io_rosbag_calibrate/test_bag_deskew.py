@@ -20,9 +20,8 @@ from bag_calibrate_support import (
     CLOUD,
     ODOM,
     _hdr,
-    _image_msg,
-    _info_msg,
     cam_topics,
+    camera_records,
     stamp_ns,
 )
 from bag_calibrate_support import _cloud_msg as plain_cloud_msg
@@ -104,12 +103,7 @@ def _write(base: Path, obs: ScanImageObservations, odometry: bool = True,
     recs: list[tuple[str, str, int, Any]] = [
         ("/tf_static", "tf2_msgs/msg/TFMessage", stamp_ns(0.0), m.tf_message(tf))]
     for k, fr in enumerate(obs.frames):
-        for c, (cam, img) in enumerate(zip(obs.cameras, fr.images, strict=True)):
-            image, info = cam_topics(c)
-            recs.append((info, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
-                         _info_msg(m, cam, img.stamp)))
-            recs.append((image, "sensor_msgs/msg/Image", stamp_ns(img.stamp),
-                         _image_msg(m, img, False)))
+        recs += camera_records(m, obs.cameras, fr.images)
         img = fr.images[0]
         c = fr.cloud if times else dataclasses.replace(fr.cloud, time=None)
         recs.append((CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns(c.stamp),
