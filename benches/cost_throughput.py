@@ -244,7 +244,7 @@ def main() -> int:
     allocator = _heap_temporaries()
     print(f"allocator: {allocator}")
     load_start = _load()
-    base = read_kitti_raw(DRIVE, {"cameras": "2,3"})
+    base = read_kitti_raw(DRIVE, {"cameras": "2,3", "frames": ":"})  # every frame of the drive
     cfg = default_config("mi")
     blur = float(cfg["blur_levels_px"][-1])
     sizes = [10**5, 10**6] if args.quick else [10**5, 10**6, 10**7]

@@ -101,6 +101,25 @@ def test_max_frames_spreads_over_the_selection(shared_data: Path) -> None:
     assert len(few.frames) == 3  # fewer selected than allowed: all of them
 
 
+def test_default_keeps_twenty_frames_spread_over_the_drive(shared_data: Path) -> None:
+    # Without frames or max_frames a drive gives at most 20 frames, as a ROS bag does: a full
+    # raw drive has hundreds. Drive 0005's 22 lose two, the first and last kept.
+    obs = read_kitti_raw(shared_data / RAW5)
+    stems = [int(f.label) for f in obs.frames]
+    kept = np.linspace(0, 21, 20).round().astype(int)
+    assert len(stems) == 20 and stems == [7 * int(i) for i in kept]
+    assert stems[0] == 0 and stems[-1] == 147 and len(set(stems)) == 20
+    assert obs.frames_report == ("using 20 of 22 frames, spread over the recording "
+                                 "(max_frames=20 by default; --data-option max_frames=N or "
+                                 "frames=a:b)")
+    every = read_kitti_raw(shared_data / RAW5, {"frames": ":"})
+    assert len(every.frames) == 22 and every.frames_report is None
+    assert read_kitti_raw(shared_data / RAW48).frames_report is None  # 3 frames: all used
+    chosen = read_kitti_raw(shared_data / RAW5, {"frames": "0:20:2"})
+    assert len(chosen.frames) == 10 and chosen.frames_report.startswith("using 10 of 22")
+    assert "chosen by the frames / max_frames options" in chosen.frames_report
+
+
 def test_object_reader_and_mixed_days(shared_data: Path) -> None:
     obs = read_kitti_object(shared_data / OBJ, {"frames": "1,2"})
     assert [f.label for f in obs.frames] == ["000001", "000002"]

@@ -105,9 +105,9 @@ def method_kind(method_name: str) -> str | None:
 
 
 def print_read_notes(observations: Any) -> None:
-    """Print how a foreign recording (a ROS bag) was read: the pairing reports, the frames
-    chosen and the deskewing, one indented line each, as every command that reads DATA
-    does."""
+    """Print how a foreign recording (a ROS bag, a KITTI folder) was read: the pairing
+    reports, the frames chosen and the deskewing, one indented line each, as every command
+    that reads DATA does."""
     for sync in getattr(observations, "sync_reports", ()):
         for line in sync.summary().splitlines():
             print(f"  sync: {line}")

@@ -3,7 +3,9 @@
 Shared by the readers of multi-frame data (KITTI raw and object folders, ROS bags), so the
 same text selects the same frames everywhere: ``frames`` is an index, a list, ``"a:b"`` /
 ``"a:b:step"`` (Python slice) or ``"i,j,k"``; ``max_frames`` keeps at most that many of the
-selection, evenly spread over it with the first and last kept.
+selection, evenly spread over it with the first and last kept. Without either option a
+reader keeps at most :data:`DEFAULT_MAX_FRAMES` spread over the recording, and
+:func:`frames_note` is the line that says so.
 """
 
 from __future__ import annotations
@@ -15,7 +17,12 @@ import numpy as np
 
 from camlidar.errors import InputFormatError
 
-__all__ = ["parse_index_list", "select_frames"]
+__all__ = ["DEFAULT_MAX_FRAMES", "frames_note", "parse_index_list", "select_frames"]
+
+# The frames used when neither frames nor max_frames is given, spread over the recording
+# (README, "Which frames": 10-20 frames spread over a drive reach the targets; every frame
+# of a long drive or bag would cost minutes and gigabytes for nothing).
+DEFAULT_MAX_FRAMES = 20
 
 
 def parse_index_list(value: Any, n: int, what: str) -> list[int]:
@@ -69,3 +76,14 @@ def select_frames(options: Mapping[str, Any], n: int,
     if not frames:
         raise InputFormatError("option frames: selects no frame")
     return frames
+
+
+def frames_note(options: Mapping[str, Any], used: int, available: int, unit: str) -> str | None:
+    """One line on the frames chosen (``unit``: what a frame is, e.g. ``"sweeps"``), or
+    None when all ``available`` ones are used."""
+    if used == available:
+        return None
+    how = ("chosen by the frames / max_frames options" if "frames" in options
+           or "max_frames" in options else
+           f"max_frames={DEFAULT_MAX_FRAMES} by default; --data-option max_frames=N or frames=a:b")
+    return f"using {used} of {available} {unit}, spread over the recording ({how})"

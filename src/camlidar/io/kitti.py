@@ -20,12 +20,14 @@ Conventions (those of the KITTI devkit, written out):
 Reader options: ``frames`` (``"0:5"``, ``"1,3,7"``, a list or an int: indices into the sorted
 frame list), ``cameras`` (``2`` or ``"2,3"``: KITTI camera numbers; default 2),
 ``max_frames`` (at most this many of the selected frames, evenly spread over them, the first
-and last included), and for raw drives with OXTS ``deskew`` (true: move every point to where it
-was when the lidar faced forward, the instant KITTI triggers the cameras, from the OXTS speed
-and yaw rate and the point's azimuth; the scan's sides, 90 degrees off, are 25 ms from that
-instant, 8-14 cm of travel at drive 0005's 3.1-5.8 m/s). The
-calibration file's extrinsic is returned as ``nominal`` (the search start
-when no initial guess is given, and the reference for benchmarks).
+and last included; without ``frames`` or ``max_frames`` at most
+:data:`~camlidar.io.frame_selection.DEFAULT_MAX_FRAMES` of the folder's, and the
+observations' ``frames_report`` says so, as for ROS bags), and for raw drives with OXTS
+``deskew`` (true: move every point to where it was when the lidar faced forward, the
+instant KITTI triggers the cameras, from the OXTS speed and yaw rate and the point's azimuth;
+the scan's sides, 90 degrees off, are 25 ms from that instant, 8-14 cm of travel at drive
+0005's 3.1-5.8 m/s). The calibration file's extrinsic is returned as ``nominal`` (the search
+start when no initial guess is given, and the reference for benchmarks).
 """
 
 from __future__ import annotations
@@ -45,7 +47,12 @@ from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.io.dataset import ForeignFormat, register_foreign_format
-from camlidar.io.frame_selection import parse_index_list, select_frames
+from camlidar.io.frame_selection import (
+    DEFAULT_MAX_FRAMES,
+    frames_note,
+    parse_index_list,
+    select_frames,
+)
 from camlidar.io.image_file import read_image
 
 __all__ = [
@@ -298,19 +305,28 @@ def _check_options(options: Mapping[str, Any]) -> None:
 
 def _select(
     names: list[str], options: Mapping[str, Any], where: Path
-) -> tuple[list[int], list[int]]:
+) -> tuple[list[int], list[int], str | None]:
+    """Frame indices, KITTI camera numbers and the frames note (None when all are used)."""
     _check_options(options)
     n = len(names)
     if n == 0:
         raise InputFormatError(f"{where}: no Velodyne scans found")
-    frames = select_frames(options, n)
+    # A full raw drive has hundreds of frames (3 GB of float images for 1000 at two
+    # cameras); 20 spread over it reach the accuracy targets (README, "Which frames").
+    frames = select_frames(options, n, DEFAULT_MAX_FRAMES)
     cam_opt = options.get("cameras", options.get("camera", 2))
     cams = parse_index_list(cam_opt, 4, "cameras")
     if not cams or any(not 0 <= c <= 3 for c in cams) or len(set(cams)) != len(cams):
         raise InputFormatError(
             f"option cameras: expected distinct KITTI cameras 0..3, got {cam_opt!r}"
         )
-    return frames, cams
+    return frames, cams, frames_note(options, len(frames), n, "frames")
+
+
+def _with_frames_report(obs: ScanImageObservations, note: str | None) -> ScanImageObservations:
+    # the same extra attribute the ROS bag reader sets, printed by every command reading DATA
+    object.__setattr__(obs, "frames_report", note)
+    return obs
 
 
 def _rig(
@@ -360,7 +376,7 @@ def read_kitti_object(
     if root is None:
         raise InputFormatError(f"{path}: not a KITTI object folder (calib/, velodyne/, image_<i>/)")
     bins = sorted((root / "velodyne").glob("*.bin"))
-    frames, cams = _select([b.stem for b in bins], options, root)
+    frames, cams, note = _select([b.stem for b in bins], options, root)
     calibs: dict[str, KittiCalibration] = {}
     for k in frames:
         stem = bins[k].stem
@@ -388,9 +404,9 @@ def read_kitti_object(
             images.append(img)
         out_frames.append(ScanImageFrame(read_velodyne_bin(bins[k]), tuple(images), stem))
     cameras, T_cam_rig, T0 = _rig(first, cams, sizes)
-    return ScanImageObservations(
+    return _with_frames_report(ScanImageObservations(
         cameras, T_cam_rig, tuple(out_frames), "lidar", T0, "KITTI calibration file"
-    )
+    ), note)
 
 
 def read_kitti_raw(
@@ -404,7 +420,7 @@ def read_kitti_raw(
             f"{path}: not a KITTI raw drive (velodyne_points/data, image_0i/data)"
         )
     bins = sorted((drive / "velodyne_points" / "data").glob("*.bin"))
-    frames, cams = _select([b.stem for b in bins], options, drive)
+    frames, cams, note = _select([b.stem for b in bins], options, drive)
     calib = read_raw_calibration(drive)
     sizes = dict(calib.sizes)
     deskew = bool(options.get("deskew", False))
@@ -429,9 +445,9 @@ def read_kitti_raw(
             cloud = deskew_to_forward(cloud, speed, yaw_rate, clockwise=True)
         out_frames.append(ScanImageFrame(cloud, tuple(images), stem))
     cameras, T_cam_rig, T0 = _rig(calib, cams, sizes)
-    return ScanImageObservations(
+    return _with_frames_report(ScanImageObservations(
         cameras, T_cam_rig, tuple(out_frames), "lidar", T0, "KITTI calibration file"
-    )
+    ), note)
 
 
 def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:

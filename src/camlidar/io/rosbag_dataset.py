@@ -88,7 +88,7 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.io import rosbag
 from camlidar.io.dataset import ANY_KIND, ForeignFormat, register_foreign_format
-from camlidar.io.frame_selection import select_frames
+from camlidar.io.frame_selection import DEFAULT_MAX_FRAMES, frames_note, select_frames
 
 __all__ = ["BAG_KINDS", "DEFAULT_MAX_FRAMES", "DEFAULT_TOLERANCE", "is_bag",
            "read_bag_observations"]
@@ -103,10 +103,6 @@ BAG_KINDS = ("scan-image", "motion-lrf", "lrf-target", "board-scan", "pushbroom-
 _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometry_topic",
             "sync_tolerance", "target", "stamp", "world_frame", "base_frame", "trajectory",
             "trajectory_times", "frames", "max_frames", "time_range"}
-# scan-image: the sweeps used when neither frames nor max_frames is given, spread over the
-# recording (README, "Which frames": 10-20 frames spread over a drive reach the targets;
-# every sweep of a long bag would cost minutes and gigabytes for nothing).
-DEFAULT_MAX_FRAMES = 20
 
 
 def is_bag(path: str | Path) -> bool:
@@ -225,16 +221,6 @@ def _decoded_images(path: Path, topic: str, camera: Any, rd: _Read,
     return [by_pos[p] for p in positions]
 
 
-def _frames_note(options: Mapping[str, Any], used: int, usable: int) -> str | None:
-    """One line on the sweeps chosen, or None when every usable one is used."""
-    if used == usable:
-        return None
-    how = ("chosen by the frames / max_frames options" if "frames" in options
-           or "max_frames" in options else
-           f"max_frames={DEFAULT_MAX_FRAMES} by default; --data-option max_frames=N or frames=a:b")
-    return f"using {used} of {usable} sweeps, spread over the recording ({how})"
-
-
 def _one_frame(items: list[Any], path: Path, topic: str) -> str:
     names = sorted({str(x.frame) for x in items})
     if len(names) != 1:
@@ -310,7 +296,7 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
             "check the camera topics, or raise --sync-tolerance"
         )
     keep = [usable[i] for i in select_frames(options, len(usable), DEFAULT_MAX_FRAMES)]
-    frames_note = _frames_note(options, len(keep), len(usable))
+    frames_report = frames_note(options, len(keep), len(usable), "sweeps")
     clouds = _decode(path, lidar_topic, [int(report.pairs[k][1]) for k in keep],
                      lambda idx: rosbag.read_clouds(path, lidar_topic, **rd.sensors, keep=idx))
     clouds_kept = [clouds[int(report.pairs[k][1])] for k in keep]
@@ -337,7 +323,7 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
         f"{path.name} /tf_static" if nominal is not None else "",
     )
     object.__setattr__(obs, "deskew_report", deskew_note)
-    object.__setattr__(obs, "frames_report", frames_note)
+    object.__setattr__(obs, "frames_report", frames_report)
     return _with_report(obs, report, reports)
 
 
