@@ -31,12 +31,19 @@ class ScanImageFrame:
             that camera's image time* — the lidar's own motion between the cloud's time and
             the image's, for rig cameras on separate clocks on a moving vehicle (from its
             poses; identity where the times agree).
+        lidar_twist_at_image: ``None`` when the lidar's motion is not known; else one (6,)
+            per camera, the lidar's velocity at that camera's image time in the lidar frame
+            of then, ``(v, omega)`` in m/s and rad/s: ``T_world_lidar(t + dt) ~=
+            T_world_lidar(t) @ se3_exp(dt * twist)``. What a camera-lidar clock offset does
+            to the points (method option ``estimate_clock_offset``); from the poses that
+            deskewed the sweep.
     """
 
     cloud: PointCloud
     images: tuple[Image, ...]
     label: str = ""
     T_lidar_at_image: tuple[NDArray[np.float64], ...] | None = None
+    lidar_twist_at_image: tuple[NDArray[np.float64], ...] | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "images", tuple(self.images))
@@ -52,6 +59,16 @@ class ScanImageFrame:
                     f"{len(self.images)} images"
                 )
             object.__setattr__(self, "T_lidar_at_image", Ts)
+        if self.lidar_twist_at_image is not None:
+            tw = tuple(np.asarray(v, dtype=np.float64) for v in self.lidar_twist_at_image)
+            what = f"scan-image frame {self.label!r}: lidar_twist_at_image"
+            if len(tw) != len(self.images):
+                raise InputFormatError(f"{what}: {len(tw)} twists for {len(self.images)} images")
+            for i, v in enumerate(tw):
+                if v.shape != (6,) or not np.all(np.isfinite(v)):
+                    raise InputFormatError(
+                        f"{what}[{i}]: expected 6 finite numbers (v m/s, omega rad/s)")
+            object.__setattr__(self, "lidar_twist_at_image", tw)
 
     def points_for_camera(self, i: int) -> NDArray[np.float64]:
         """(N, 3) the cloud's points in the lidar frame at camera ``i``'s image time."""
@@ -162,9 +179,10 @@ class ScanImageObservations:
 
         def frame(k: int) -> ScanImageFrame:
             fr = self.frames[k]
-            motions = fr.T_lidar_at_image
+            motions, twists = fr.T_lidar_at_image, fr.lidar_twist_at_image
             return ScanImageFrame(fr.cloud, tuple(fr.images[i] for i in ci), fr.label,
-                                  None if motions is None else tuple(motions[i] for i in ci))
+                                  None if motions is None else tuple(motions[i] for i in ci),
+                                  None if twists is None else tuple(twists[i] for i in ci))
 
         return ScanImageObservations(
             cameras=tuple(self.cameras[i] for i in ci),

@@ -7,7 +7,9 @@
     lidar_frame: lidar
     nominal: 4x4 T_rig_lidar or null
     nominal_source: text
-    frames: [{label, cloud: clouds/<label>.pcd, images: [images/<label>_<cam>.png, ...]}]
+    frames: [{label, cloud: clouds/<label>.pcd, images: [images/<label>_<cam>.png, ...],
+              T_lidar_at_image: [4x4 per camera] (optional),
+              lidar_twist_at_image: [6 numbers per camera, v m/s and omega rad/s] (optional)}]
 
 Clouds are binary PCD with float64 ``x y z`` (metres, lidar frame) and optional
 ``intensity``, ``time`` (float64) and ``ring`` (int32), so they round-trip exactly and open
@@ -77,6 +79,17 @@ def _matrix(v: Any, what: str) -> np.ndarray:
     return a
 
 
+def _twist(v: Any) -> np.ndarray:
+    try:
+        a = np.array(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputFormatError("dataset field lidar_twist_at_image: not 6 numbers") from None
+    if a.shape != (6,):
+        raise InputFormatError(
+            f"dataset field lidar_twist_at_image: expected 6 numbers, got shape {a.shape}")
+    return a
+
+
 def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
     if not isinstance(obs, ScanImageObservations):
         raise InputFormatError(f"scan-image writer: got {type(obs).__name__}")
@@ -97,6 +110,9 @@ def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
                                  "cloud": cloud_rel, "images": imgs}
         if fr.T_lidar_at_image is not None:
             entry["T_lidar_at_image"] = [np.asarray(T).tolist() for T in fr.T_lidar_at_image]
+        if fr.lidar_twist_at_image is not None:
+            entry["lidar_twist_at_image"] = [np.asarray(v).tolist()
+                                             for v in fr.lidar_twist_at_image]
         frames.append(entry)
     return {
         "cameras": [camera_to_dict(c) for c in obs.cameras],
@@ -132,9 +148,14 @@ def _read(
         if motions is not None and not isinstance(motions, list):
             raise InputFormatError(f"{folder}/dataset.yaml: T_lidar_at_image: expected a list "
                                    "of 4x4 matrices, one per camera")
+        twists = f.get("lidar_twist_at_image")
+        if twists is not None and not isinstance(twists, list):
+            raise InputFormatError(f"{folder}/dataset.yaml: lidar_twist_at_image: expected a "
+                                   "list of 6 numbers per camera")
         frames.append(ScanImageFrame(
             cloud, imgs, str(f.get("label", "")),
-            None if motions is None else tuple(_matrix(T, "T_lidar_at_image") for T in motions)))
+            None if motions is None else tuple(_matrix(T, "T_lidar_at_image") for T in motions),
+            None if twists is None else tuple(_twist(v) for v in twists)))
     nominal = fields.get("nominal")
     obs = ScanImageObservations(
         cams,

@@ -19,6 +19,14 @@ cameras); it runs anticlockwise seen from above (the HDL-64E's runs clockwise), 
 With ``camera_delay`` (seconds) camera 1 of a rig is not triggered with camera 0: it takes
 its image that much later, from where the moving car is then (cameras on separate clocks).
 
+A moving car's frames carry the lidar's velocity (``ScanImageFrame.lidar_twist_at_image``).
+With ``deskewed`` its sweeps are snapshots from the stops' poses, as after exact deskewing.
+``speed_spread`` draws each stop's speed uniformly within ``speed +- speed_spread``.
+``image_delay`` (seconds) takes every image that long after the instant its sweep's points
+refer to, from ``T_world_lidar @ se3_exp(image_delay * twist)``, while the images keep that
+instant's stamp: a camera clock ``image_delay`` behind the lidar's, which method option
+``estimate_clock_offset`` finds as ``+image_delay``.
+
 Monte-Carlo studies that need many noise draws of one drive use
 :func:`spinning_lidar_scene` (ray cast once: the street, the stops and the truth of
 ``simulate_spinning_lidar(seed)``) and :func:`draw_spinning_lidar` (the sensor noise, the
@@ -210,17 +218,27 @@ def simulate_spinning_lidar(
     speed: float = 0.0,
     yaw_rate: float = 0.0,
     camera_delay: float = 0.0,
+    speed_spread: float = 0.0,
+    image_delay: float = 0.0,
+    deskewed: bool = False,
 ) -> SimulatedDataset:
     """Simulate ``n_scans`` scan–image pairs; see the module docstring (``speed`` m/s along
     the lidar's x and ``yaw_rate`` rad/s, left positive: the car's motion through each
-    sweep; ``camera_delay`` s: camera 1's image after camera 0's)."""
+    sweep; ``camera_delay`` s: camera 1's image after camera 0's; ``speed_spread`` m/s,
+    ``image_delay`` s, ``deskewed``: the stops' speeds, the camera clock, snapshot sweeps)."""
     _check_options(scene, n_scans, cameras)
-    if not (np.isfinite(speed) and np.isfinite(yaw_rate) and np.isfinite(camera_delay)):
-        raise InputFormatError(f"speed, yaw_rate, camera_delay: expected finite, got {speed}, "
-                               f"{yaw_rate}, {camera_delay}")
+    motion = (speed, yaw_rate, camera_delay, speed_spread, image_delay)
+    if not all(np.isfinite(v) for v in motion):
+        raise InputFormatError("speed, yaw_rate, camera_delay, speed_spread, image_delay: "
+                               f"expected finite, got {', '.join(str(v) for v in motion)}")
     if camera_delay != 0.0 and cameras < 2:
         raise InputFormatError("camera_delay: delays camera 1 of a rig; needs cameras=2")
-    moving = speed != 0.0 or yaw_rate != 0.0
+    moving = speed != 0.0 or yaw_rate != 0.0 or speed_spread != 0.0
+    if not moving and (image_delay != 0.0 or deskewed):
+        raise InputFormatError("image_delay and deskewed need a moving car (speed, yaw_rate "
+                               "or speed_spread)")
+    if speed_spread < 0.0:
+        raise InputFormatError(f"speed_spread: expected >= 0, got {speed_spread}")
     rng = np.random.default_rng(seed)
     rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
                reflectivity_noise, response)
@@ -228,8 +246,12 @@ def simulate_spinning_lidar(
     for k in range(n_scans):
         T_world_lidar = _stop_pose(rng, scene, k, n_scans, rig.z_lidar)
         stamp = 0.1 * k
-        if moving:
-            cloud = _moving_sweep(rig, T_world_lidar, float(speed), float(yaw_rate), rng, stamp)
+        # this stop's speed; drawn only with a spread, so other streams stay as they were
+        v = float(speed) + (float(rng.uniform(-speed_spread, speed_spread))
+                            if speed_spread > 0.0 else 0.0)
+        twist = np.array([v, 0.0, 0.0, 0.0, 0.0, float(yaw_rate)])
+        if moving and not deskewed:
+            cloud = _moving_sweep(rig, T_world_lidar, v, float(yaw_rate), rng, stamp)
             stamp += 0.5 * rig.model.revolution_s  # the images: when the lidar faces forward
         else:
             cloud = rig.model.scan(rig.world, T_world_lidar, rng, stamp=stamp)
@@ -237,9 +259,12 @@ def simulate_spinning_lidar(
         images = []
         for c, cam in enumerate(rig.cams):
             delay = float(camera_delay) if c > 0 else 0.0
-            # where the car is when this camera fires (planar motion, as through the sweep)
-            T_world_lidar_c = T_world_lidar if delay == 0.0 else (
-                T_world_lidar @ _planar_motion(speed, yaw_rate, delay))
+            # where the car is when this camera fires: image_delay along the twist, then
+            # camera 1's delay (planar motion, as through the sweep)
+            T_world_lidar_c = T_world_lidar if image_delay == 0.0 else (
+                T_world_lidar @ se3.se3_exp(float(image_delay) * twist))
+            if delay != 0.0:
+                T_world_lidar_c = T_world_lidar_c @ _planar_motion(v, yaw_rate, delay)
             T_world_cam = rig.T_world_cam(T_world_lidar_c, c)
             img, _ = render(
                 rig.world,
@@ -253,13 +278,25 @@ def simulate_spinning_lidar(
                 stamp=stamp + delay,
             )
             images.append(img)
-        frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}"))
+        # the lidar's velocity at each camera's image: camera 1's camera_delay of planar
+        # motion (straight along the x of then, turned) turns it by yaw_rate * delay
+        turns = [float(yaw_rate) * (float(camera_delay) if c > 0 else 0.0)
+                 for c in range(len(rig.cams))]
+        twists = tuple(np.array([v * np.cos(a), -v * np.sin(a), 0.0, 0.0, 0.0,
+                                 float(yaw_rate)]) for a in turns) if moving else None
+        frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}",
+                                     lidar_twist_at_image=twists))
     nominal = _nominal(rng, rig.T_cam0_lidar, init_error_cm, init_error_deg)
     meta = _meta(seed, scene, n_scans, cameras, lidar)
     if moving:
         meta.update(speed=float(speed), yaw_rate=float(yaw_rate))
     if camera_delay != 0.0:
         meta.update(camera_delay=float(camera_delay))
+    for key, value in (("speed_spread", speed_spread), ("image_delay", image_delay)):
+        if value != 0.0:
+            meta[key] = float(value)
+    if deskewed:
+        meta.update(deskewed=True)
     return _dataset(rig, frames, nominal, meta)
 
 
@@ -445,6 +482,12 @@ register_scenario(
             Option("yaw_rate", float, 0.0, "car turn rate through each sweep, rad/s, left +"),
             Option("camera_delay", float, 0.0, "camera 1's image this many seconds after "
                    "camera 0's, from the moving car (cameras=2)"),
+            Option("speed_spread", float, 0.0, "each stop's speed uniform in speed +- this, "
+                   "m/s (a clock offset is observed where speeds differ)"),
+            Option("image_delay", float, 0.0, "every image this many seconds after its "
+                   "sweep's instant, stamped at that instant (a camera clock behind)"),
+            Option("deskewed", bool, False, "a moving car's sweeps as snapshots (exactly "
+                   "deskewed)"),
         ),
         simulate=simulate_spinning_lidar,
         quick={"n_scans": 6, "scene": "garage", "width": 414, "height": 125},
