@@ -13,7 +13,9 @@ from camlidar.geometry import se3
 from camlidar.io.dataset import load_dataset
 from camlidar.io.kitti import (
     find_raw_drive,
+    oxts_lidar_twist,
     parse_index_list,
+    read_imu_to_velo,
     read_kitti_object,
     read_kitti_raw,
     read_object_calibration,
@@ -174,3 +176,61 @@ def test_deskew_option_moves_points_by_ego_motion(shared_data: Path) -> None:
     raw = read_kitti_raw(shared_data / RAW5, {"frames": "0"})
     shift = np.abs(obs.frames[0].cloud.xyz - raw.frames[0].cloud.xyz).max()
     assert 0.01 < shift < 1.0  # 3.5 m/s and 0.15 rad/s over up to 50 ms, ranges to ~80 m
+
+
+def test_deskewed_raw_frames_carry_the_lidar_velocity(shared_data: Path, tmp_path: Path) -> None:
+    src = find_raw_drive(shared_data / RAW5)
+    obs = read_kitti_raw(src, {"cameras": "2,3", "frames": "0:22:3", "deskew": True})
+    assert len(obs.frames) == 8
+    T_velo_imu = read_imu_to_velo(src)
+    assert T_velo_imu is not None
+    R, T = T_velo_imu[:3, :3], T_velo_imu[:3, 3]
+    for f in obs.frames:
+        tw = f.lidar_twist_at_image
+        assert tw is not None and len(tw) == 2
+        assert np.array_equal(tw[0], tw[1])  # one trigger for both cameras
+        rec = np.array([float(x) for x in
+                        (src / "oxts" / "data" / f"{f.label}.txt").read_text().split()])
+        roll, pitch, vf, vl, vu, wz, wu = rec[[3, 4, 8, 9, 10, 19, 22]]
+        v, w = tw[0][:3], tw[0][3:]
+        # the drive's 3.1-6.4 m/s; the lever arm (up to 0.12 m/s) and pitch move v_x off vf:
+        # measured at most 0.076 m/s on these frames
+        assert 3.0 < v[0] < 6.5 and abs(v[0] - vf) < 0.1, (f.label, v, vf)
+        # yaw rate: the Velodyne's z is the IMU's to 0.9 deg, measured within 5.0e-4 rad/s
+        # of wz (the body rate) and 1.0e-3 of wu (the level frame's)
+        assert abs(w[2] - wz) < 1e-3 and abs(w[2] - wu) < 2e-3, (f.label, w, wz, wu)
+        # the same written out: rigid-body kinematics of the Velodyne's origin, r = where it
+        # sits in IMU coordinates, and the level velocity turned into the IMU's axes
+        c, s = np.cos(roll), np.sin(roll)
+        Rx = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        c, s = np.cos(pitch), np.sin(pitch)
+        Ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+        v_imu = (Ry @ Rx).T @ np.array([vf, vl, vu])
+        w_imu = rec[17:20]
+        r = -R.T @ T
+        # 1.2e-8 m/s apart measured: the file's 7-digit R is orthonormal to ~1e-7 only, and
+        # R (w x r) = T x (R w) (the adjoint's form) holds for an exact rotation
+        np.testing.assert_allclose(v, R @ (v_imu + np.cross(w_imu, r)), rtol=0, atol=1e-7)
+        np.testing.assert_allclose(w, R @ w_imu, rtol=0, atol=1e-15)
+    # without deskewing the motion is not known
+    plain = read_kitti_raw(src, {"frames": "0:2"})
+    assert all(f.lidar_twist_at_image is None for f in plain.frames)
+    # without calib_imu_to_velo.txt: the IMU's axes and origin taken as the Velodyne's
+    drive = tmp_path / "2011_09_26_drive_0005_sync"
+    for sub in ("velodyne_points/data", "image_02/data", "oxts/data"):
+        (drive / sub).mkdir(parents=True)
+    stem = "0000000000"
+    shutil.copy(src / "velodyne_points" / "data" / f"{stem}.bin", drive / "velodyne_points/data")
+    shutil.copy(src / "image_02" / "data" / f"{stem}.png", drive / "image_02/data")
+    shutil.copy(src / "oxts" / "data" / f"{stem}.txt", drive / "oxts/data")
+    for name in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt"):
+        shutil.copy(src / name, drive / name)
+    assert read_imu_to_velo(drive) is None
+    bare = read_kitti_raw(drive, {"deskew": True})
+    rec = np.array([float(x) for x in (drive / "oxts/data" / f"{stem}.txt").read_text().split()])
+    tw0 = bare.frames[0].lidar_twist_at_image
+    assert tw0 is not None
+    np.testing.assert_array_equal(tw0[0], oxts_lidar_twist(rec, None))
+    np.testing.assert_array_equal(tw0[0][3:], rec[17:20])
+    # the deskewing itself is unchanged by the calibration file: the same points
+    np.testing.assert_array_equal(bare.frames[0].cloud.xyz, obs.frames[0].cloud.xyz)

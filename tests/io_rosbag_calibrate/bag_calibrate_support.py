@@ -6,6 +6,7 @@ poses through quaternions), for calibrating directly and comparing.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -315,5 +316,97 @@ def write_board_scan_bag(base: Path, storage: str, obs: Any) -> Path:
         recs.append((CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns(t),
                      m.cloud(_hdr(m, t, obs.lidar_frame), fields, xyz.tobytes(), 1, n, 24,
                              24 * n, False)))
+    recs.sort(key=lambda r: r[2])
+    return write_bag(base, m, recs)
+
+
+# --- a moving drive with odometry (test_bag_deskew.py, test_bag_clock_offset.py) ---------
+
+SPEED, YAW_RATE = 4.0, 0.19
+GAP = 1.0  # seconds between the simulated stops in the bag (their sweeps must not overlap)
+T_BASE_LIDAR = se3.transform_from_xyz_rpy([0.8, 0.0, 1.7, 0.0, 0.0, 0.02])
+
+
+def drive_motion(d: np.ndarray | float) -> np.ndarray:
+    """(M, 4, 4) the lidar's pose ``d`` seconds after the forward instant, in its pose then
+    (the simulator's planar motion: ``SPEED * d`` along that pose's x, turned ``YAW_RATE *
+    d``); its twist at ``d = 0`` is ``(SPEED, 0, 0, 0, 0, YAW_RATE)``."""
+    ds = np.atleast_1d(np.asarray(d, dtype=np.float64))
+    c, s = np.cos(YAW_RATE * ds), np.sin(YAW_RATE * ds)
+    T = np.zeros((ds.size, 4, 4))
+    T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
+    T[:, 2, 2] = T[:, 3, 3] = 1.0
+    T[:, 0, 3] = SPEED * ds
+    return T
+
+
+def spaced_stops(obs: ScanImageObservations) -> ScanImageObservations:
+    """The stops ``GAP`` seconds apart (the simulator's are 0.1 s apart, each its own pose)."""
+    frames = []
+    for k, f in enumerate(obs.frames):
+        dt = k * GAP - 0.1 * k
+        c = f.cloud
+        assert c.time is not None
+        cloud = PointCloud(c.xyz, c.intensity, c.ring, c.time + dt, c.stamp + dt, c.frame)
+        images = tuple(dataclasses.replace(img, stamp=img.stamp + dt) for img in f.images)
+        frames.append(dataclasses.replace(f, cloud=cloud, images=images))
+    return dataclasses.replace(obs, frames=tuple(frames))
+
+
+def timed_cloud_msg(m: Msgs, c: PointCloud) -> Any:
+    """x, y, z, intensity, ring and Velodyne's ``time`` (float32 s since the stamp)."""
+    assert c.time is not None
+    n = len(c)
+    rec = np.zeros(n, dtype=[("x", "<f8"), ("y", "<f8"), ("z", "<f8"), ("intensity", "<f8"),
+                             ("ring", "<u2"), ("time", "<f4"), ("pad", "u1", 2)])
+    rec["x"], rec["y"], rec["z"] = c.xyz[:, 0], c.xyz[:, 1], c.xyz[:, 2]
+    rec["intensity"], rec["ring"] = c.intensity, c.ring
+    rec["time"] = c.time - c.stamp
+    F8, U2, F4 = 8, 4, 7
+    fields = [m.point_field("x", 0, F8), m.point_field("y", 8, F8), m.point_field("z", 16, F8),
+              m.point_field("intensity", 24, F8), m.point_field("ring", 32, U2),
+              m.point_field("time", 34, F4)]
+    return m.cloud(_hdr(m, c.stamp, c.frame), fields, rec.tobytes(), 1, n, 40, 40 * n, False)
+
+
+def write_moving_bag(base: Path, obs: ScanImageObservations, odometry: bool = True,
+                     times: bool = True, odom_span: float = 0.07, as_tf: bool = False,
+                     image_shift: float = 0.0) -> Path:
+    """Every camera's images, the sweeps, base -> lidar and base -> each camera (the
+    nominal and the rig) on /tf_static, and the
+    base's odometry at 100 Hz ``odom_span`` s either side of each forward instant (the sweep
+    spans 0.05 s either side), or the same poses as ``/tf`` odom -> base_link.
+
+    ``image_shift``: the images stamped that much later than they were taken (a camera
+    clock ahead of the lidar's), the sweeps and poses as they are."""
+    m = Msgs("sqlite3")
+    T_base_cam0 = T_BASE_LIDAR @ se3.inverse(obs.nominal)
+    tf = [m.transform_stamped(_hdr(m, 0.0, "base_link"), obs.lidar_frame, T_BASE_LIDAR)]
+    tf += [m.transform_stamped(_hdr(m, 0.0, "base_link"), cam.frame,
+                               T_base_cam0 @ se3.inverse(T_cam_rig))
+           for cam, T_cam_rig in zip(obs.cameras, obs.T_cam_rig, strict=True)]
+    recs: list[tuple[str, str, int, Any]] = [
+        ("/tf_static", "tf2_msgs/msg/TFMessage", stamp_ns(0.0), m.tf_message(tf))]
+    for k, fr in enumerate(obs.frames):
+        recs += camera_records(m, obs.cameras, [
+            dataclasses.replace(im, stamp=im.stamp + image_shift) if image_shift else im
+            for im in fr.images])
+        img = fr.images[0]
+        c = fr.cloud if times else dataclasses.replace(fr.cloud, time=None)
+        recs.append((CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns(c.stamp),
+                     timed_cloud_msg(m, fr.cloud) if times else _cloud_msg(m, c)))
+        if odometry:
+            # each stop somewhere else in the world; only the motion through a sweep matters
+            T_world_fwd = se3.transform_from_xyz_rpy([50.0 * k, 3.0 * k, 0.0, 0, 0, 0.4 * k])
+            d = np.arange(-odom_span, odom_span + 1e-9, 0.01)
+            for x, T in zip(d, drive_motion(d), strict=True):
+                T_world_base = T_world_fwd @ T @ se3.inverse(T_BASE_LIDAR)
+                hdr = _hdr(m, img.stamp + x, "odom")
+                recs.append(
+                    ("/tf", "tf2_msgs/msg/TFMessage", stamp_ns(img.stamp + x),
+                     m.tf_message([m.transform_stamped(hdr, "base_link", T_world_base)]))
+                    if as_tf else
+                    (ODOM, "nav_msgs/msg/Odometry", stamp_ns(img.stamp + x),
+                     m.odometry(hdr, "base_link", T_world_base)))
     recs.sort(key=lambda r: r[2])
     return write_bag(base, m, recs)

@@ -9,7 +9,8 @@ sweep), which a lidar-camera extrinsic mimics with a shift along the camera's op
 Two ways to undo it: :func:`deskew_to_forward` from a planar speed and yaw rate and each
 point's azimuth (KITTI raw, whose clouds carry no per-point times), and
 :func:`deskew_with_trajectory` from each point's own firing time and the lidar's poses over
-the sweep (ROS bags with odometry or ``/tf``).
+the sweep (ROS bags with odometry or ``/tf``). :func:`lidar_motion` and :func:`lidar_twist`
+give the lidar's motion between two times and its velocity at one, from the same poses.
 """
 
 from __future__ import annotations
@@ -22,11 +23,16 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 
-__all__ = ["MAX_POSE_GAP_S", "deskew_to_forward", "deskew_with_trajectory", "lidar_motion"]
+__all__ = ["MAX_POSE_GAP_S", "TWIST_STEP_S", "deskew_to_forward", "deskew_with_trajectory",
+           "lidar_motion", "lidar_twist"]
 
 # The longest time between two poses that deskew_with_trajectory and lidar_motion
 # interpolate across (2.5 revolutions at 10 Hz; odometry runs at 10-100 Hz).
 MAX_POSE_GAP_S = 0.25
+# lidar_twist's finite-difference step: at most the spacing of 100 Hz odometry either side,
+# so it resolves what the poses resolve; its error is second order in it (below 1e-6 of the
+# velocity in a 0.3 rad/s turn).
+TWIST_STEP_S = 0.005
 
 
 def deskew_to_forward(
@@ -100,6 +106,55 @@ def lidar_motion(T_world_lidar: Trajectory, t_from: float, t_to: float,
     _check_covered(T_world_lidar, min(t_from, t_to), max(t_from, t_to), what, "its times")
     T_to, T_from = T_world_lidar.interpolate(np.array([t_to, t_from]))
     return np.asarray(se3.inverse(T_to) @ T_from, dtype=np.float64)
+
+
+def lidar_twist(T_world_lidar: Trajectory, t: float, what: str = "image",
+                step: float = TWIST_STEP_S) -> NDArray[np.float64]:
+    """(6,) the lidar's velocity ``(v, omega)`` at time ``t``, in the lidar frame at ``t``.
+
+    ``v`` (m/s) is the lidar origin's velocity and ``omega`` (rad/s) its angular velocity,
+    both in the lidar's own axes then (the body twist, (rho, phi) order of
+    :func:`~camlidar.geometry.se3.se3_exp`): ``T_world_lidar(t + dt) ~= T_world_lidar(t) @
+    se3_exp(dt * twist)``. From the interpolated poses (:meth:`Trajectory.interpolate`, the
+    same as :func:`deskew_with_trajectory` uses) ``step`` seconds either side: the mean of
+    the forward difference ``se3_log(T(t)^-1 T(t + step)) / step`` and the backward one
+    ``se3_log(T(t - step)^-1 T(t)) / step``. Both are the twist in the frame at ``t`` (a
+    relative motion's log is unchanged by its own adjoint), and their mean is exact for a
+    constant body twist where ``t`` and ``t +- step`` are pose times (between poses the
+    translation is interpolated along a chord) and second order in ``step`` otherwise. Never
+    extrapolated: where ``t +- step`` leaves the trajectory's span, the one-sided difference
+    inside it (over at most ``step``, shortened only where the span is shorter). Raises
+    InputFormatError for ``t`` outside the span, a gap of more than :data:`MAX_POSE_GAP_S`
+    around it (the checks of :func:`lidar_motion`), or a single pose; ``what`` names the
+    time in errors.
+    """
+    if not (np.isfinite(step) and step > 0):
+        raise InputFormatError(f"{what}: twist step must be a positive number of seconds, "
+                               f"got {step}")
+    t = float(t)
+    _check_covered(T_world_lidar, t, t, what, "its time")
+    lo, hi = float(T_world_lidar.stamps[0]), float(T_world_lidar.stamps[-1])
+    t_back, t_fwd = t - step, t + step
+    back, fwd = t_back >= lo, t_fwd <= hi
+    if not (back or fwd):  # the poses span less than a step either side: the longer side
+        if max(hi - t, t - lo) <= 0.0:
+            raise InputFormatError(
+                f"{what}: the lidar's velocity needs poses either side of {t:.6f} s, the "
+                f"trajectory has one pose only"
+            )
+        fwd = hi - t >= t - lo
+        back = not fwd
+        t_back, t_fwd = lo, hi
+    a, b = (t_back if back else t), (t_fwd if fwd else t)
+    _check_covered(T_world_lidar, a, b, what, "its velocity's poses")
+    T_a, T_t, T_b = T_world_lidar.interpolate(np.array([a, t, b]))
+    # The steps as the floats interpolated at (t + step rounds to the stamps' resolution).
+    diffs = []
+    if fwd:
+        diffs.append(se3.se3_log(se3.inverse(T_t) @ T_b) / (b - t))
+    if back:
+        diffs.append(se3.se3_log(se3.inverse(T_a) @ T_t) / (t - a))
+    return np.asarray(np.mean(diffs, axis=0), dtype=np.float64)
 
 
 def _check_covered(T_world_lidar: Trajectory, first: float, last: float, what: str,

@@ -16,6 +16,16 @@ Conventions (those of the KITTI devkit, written out):
   ``image_0<i>/data``): ``calib_cam_to_cam.txt`` (``R_rect_00``, ``P_rect_0i``, ``S_rect_0i``)
   and ``calib_velo_to_cam.txt`` (``R``, ``T``). KITTI ships them in the date folder, the
   drive's parent; copies found inside the drive folder or its ``calib/`` are used first.
+  ``calib_imu_to_velo.txt`` (``R``, ``T``: ``X_velo = R X_imu + T``, the OXTS unit's frame
+  into the Velodyne's), looked for in the same places, is optional: without it the lidar's
+  velocity (option ``deskew``) takes the IMU's axes and origin as the Velodyne's (they are
+  1.2 m and 0.9 degrees apart on 2011_09_26).
+* OXTS records (``oxts/data/<frame>.txt``, 30 numbers; ``oxts/dataformat.txt``): ``roll
+  pitch yaw`` (rad) at indices 3-5, ``vf vl vu`` (m/s, 8-10) the velocity along the heading,
+  leftward and upward *parallel and perpendicular to the earth's surface* (a level frame:
+  the IMU's turned back by roll and pitch), ``wx wy wz`` (rad/s, 17-19) the angular rates
+  about the IMU's own x forward, y left, z up (``wf wl wu``, 20-22, are the level frame's;
+  on drive 0005 ``wx wy wz`` equal them rotated by roll and pitch to 7e-4 rad/s).
 
 Reader options: ``frames`` (``"0:5"``, ``"1,3,7"``, a list or an int: indices into the sorted
 frame list), ``cameras`` (``2`` or ``"2,3"``: KITTI camera numbers; default 2),
@@ -26,8 +36,11 @@ observations' ``frames_report`` says so, as for ROS bags), and for raw drives wi
 ``deskew`` (true: move every point to where it was when the lidar faced forward, the
 instant KITTI triggers the cameras, from the OXTS speed and yaw rate and the point's azimuth;
 the scan's sides, 90 degrees off, are 25 ms from that instant, 8-14 cm of travel at drive
-0005's 3.1-5.8 m/s). The calibration file's extrinsic is returned as ``nominal`` (the search
-start when no initial guess is given, and the reference for benchmarks).
+0005's 3.1-5.8 m/s); deskewed frames also carry the lidar's velocity then
+(``ScanImageFrame.lidar_twist_at_image``, the same for every camera: KITTI triggers them
+together), from the frame's OXTS record (:func:`oxts_lidar_twist`). The calibration file's
+extrinsic is returned as ``nominal`` (the search start when no initial guess is given, and
+the reference for benchmarks).
 """
 
 from __future__ import annotations
@@ -60,8 +73,10 @@ __all__ = [
     "T_cam_velo_from_projection",
     "find_raw_drive",
     "kitti_object_split",
+    "oxts_lidar_twist",
     "parse_calib_text",
     "parse_index_list",
+    "read_imu_to_velo",
     "read_kitti_object",
     "read_kitti_raw",
     "read_object_calibration",
@@ -207,6 +222,19 @@ def read_raw_calibration(drive: str | Path) -> KittiCalibration:
     R = _matrix(dv, "R", (3, 3), v2c)
     T = _matrix(dv, "T", (1, 3), v2c)[0]
     return KittiCalibration(P, R0, _rigid(R, T, f"{v2c} [R|T]"), sizes)
+
+
+def read_imu_to_velo(drive: str | Path) -> F64 | None:
+    """(4, 4) ``T_velo_imu`` (OXTS unit -> Velodyne) of a raw drive from
+    ``calib_imu_to_velo.txt`` (drive folder, its calib/ or its parent), or None without one."""
+    d = Path(drive)
+    for cand in (d, d / "calib", d.parent):
+        f = cand / "calib_imu_to_velo.txt"
+        if f.is_file():
+            dv = parse_calib_text(f)
+            return _rigid(_matrix(dv, "R", (3, 3), f), _matrix(dv, "T", (1, 3), f)[0],
+                          f"{f} [R|T]")
+    return None
 
 
 def read_velodyne_bin(path: str | Path, frame: str = "lidar", stamp: float = 0.0) -> PointCloud:
@@ -424,6 +452,7 @@ def read_kitti_raw(
     calib = read_raw_calibration(drive)
     sizes = dict(calib.sizes)
     deskew = bool(options.get("deskew", False))
+    T_velo_imu = read_imu_to_velo(drive) if deskew else None
     out_frames = []
     for k in frames:
         stem = bins[k].stem
@@ -436,6 +465,7 @@ def read_kitti_raw(
             sizes.setdefault(i, (img.shape[1], img.shape[0]))
             images.append(img)
         cloud = read_velodyne_bin(bins[k])
+        twists = None
         if deskew:
             # KITTI triggers the cameras when the lidar faces forward; the images' own stamps
             # come about 10 ms later and are not the exposure (deskewing to them moved the
@@ -443,23 +473,67 @@ def read_kitti_raw(
             # clockwise seen from above.
             speed, yaw_rate = _oxts_motion(drive, int(stem))
             cloud = deskew_to_forward(cloud, speed, yaw_rate, clockwise=True)
-        out_frames.append(ScanImageFrame(cloud, tuple(images), stem))
+            # one trigger for every camera: the lidar's velocity at it, once per camera
+            twist = _oxts_twist(drive, int(stem), T_velo_imu)
+            twists = tuple(twist.copy() for _ in cams)
+        out_frames.append(ScanImageFrame(cloud, tuple(images), stem, None, twists))
     cameras, T_cam_rig, T0 = _rig(calib, cams, sizes)
     return _with_frames_report(ScanImageObservations(
         cameras, T_cam_rig, tuple(out_frames), "lidar", T0, "KITTI calibration file"
     ), note)
 
 
-def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:
-    """Forward speed (m/s) and yaw rate (rad/s) of OXTS record ``index`` (fields vf, wz)."""
+def _oxts_record(drive: Path, index: int, fields: int) -> list[float]:
+    """The numbers of OXTS record ``index``; at least ``fields`` of them."""
     p = drive / "oxts" / "data" / f"{index:010d}.txt"
     try:
         v = [float(x) for x in p.read_text(encoding="utf-8").split()]
     except (OSError, ValueError) as exc:
         raise InputFormatError(f"{p}: cannot read OXTS record ({exc})") from None
-    if len(v) < 20:
+    if len(v) < fields:
         raise InputFormatError(f"{p}: OXTS record has {len(v)} fields, expected 30")
+    return v
+
+
+def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:
+    """Forward speed (m/s) and yaw rate (rad/s) of OXTS record ``index`` (fields vf, wz)."""
+    v = _oxts_record(drive, index, 20)
     return v[8], v[19]
+
+
+def _oxts_twist(drive: Path, index: int, T_velo_imu: F64 | None) -> F64:
+    """:func:`oxts_lidar_twist` of OXTS record ``index`` (through ``wz``, index 19)."""
+    v = _oxts_record(drive, index, 20)
+    if not np.all(np.isfinite(v[:20])):
+        raise InputFormatError(f"{drive / 'oxts' / 'data' / f'{index:010d}.txt'}: OXTS "
+                               "record has NaN or infinite values")
+    return oxts_lidar_twist(v, T_velo_imu)
+
+
+def oxts_lidar_twist(record: list[float] | F64, T_velo_imu: F64 | None) -> F64:
+    """(6,) the Velodyne's velocity ``(v, omega)`` in its own frame (x forward, y left, z up;
+    m/s, rad/s) from one OXTS record (module docstring: its numbers in file order).
+
+    The OXTS unit's own velocity in its axes is ``v_imu = (Ry(pitch) Rx(roll))^T (vf, vl,
+    vu)`` (the level frame's velocity turned into the IMU's; the devkit's ``R = Rz(yaw)
+    Ry(pitch) Rx(roll)`` maps IMU axes into the world), its angular velocity ``w_imu = (wx,
+    wy, wz)``. The Velodyne, rigidly mounted at ``T_velo_imu = [R | T]``
+    (``calib_imu_to_velo.txt``), moves with ``w_velo = R w_imu`` and, its origin sitting at
+    ``r = -R^T T`` in IMU coordinates, ``v_velo = R (v_imu + w_imu x r) = R v_imu + T x (R
+    w_imu)``: exactly ``Ad(T_velo_imu) (v_imu, w_imu)``, no first-order step (on drive 0005
+    the 1.2 m lever arm adds up to 0.12 m/s forward and 0.22 m/s sideways in the turns). With
+    ``T_velo_imu`` None (no calibration file) the IMU's axes and origin are taken as the
+    Velodyne's: ``(v_imu, w_imu)`` as it is.
+    """
+    v = np.asarray(record, dtype=np.float64).reshape(-1)
+    if v.size < 20:
+        raise InputFormatError(f"OXTS record: {v.size} numbers, expected 30")
+    roll, pitch = float(v[3]), float(v[4])
+    R_level_imu = se3.so3_exp([0.0, pitch, 0.0]) @ se3.so3_exp([roll, 0.0, 0.0])
+    xi_imu = np.concatenate([R_level_imu.T @ v[8:11], v[17:20]])
+    if T_velo_imu is None:
+        return xi_imu
+    return np.asarray(se3.adjoint(T_velo_imu) @ xi_imu, dtype=np.float64)
 
 
 def _detect_object(p: Path) -> bool:

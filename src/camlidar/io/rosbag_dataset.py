@@ -28,7 +28,9 @@ method's kind). Options (all strings unless noted):
     (:func:`~camlidar.data.sweep_motion.deskew_with_trajectory`) — a turn during the sweep
     otherwise moves the calibration along the optical axis (README, "Which frames"); a
     rig's further cameras get the lidar's motion from camera 0's image time to theirs
-    (``ScanImageFrame.T_lidar_at_image``).
+    (``ScanImageFrame.T_lidar_at_image``), and every camera the lidar's velocity at its
+    image time (``ScanImageFrame.lidar_twist_at_image``, from the same poses:
+    :func:`~camlidar.data.sweep_motion.lidar_twist`).
 ``world_frame``
     instead of an odometry topic, take the trajectory from ``/tf``: poses in this frame of
     the LRF (motion-lrf, scan-image: the lidar) or of ``base_frame`` (pushbroom-rig), chains
@@ -46,6 +48,13 @@ method's kind). Options (all strings unless noted):
     ``"a:b"`` seconds from the bag's first message (either end may be left out): only the
     images, sweeps and scans recorded then are read (poses are read whole). For every kind;
     a long recording's part, e.g. for the motion methods, which use consecutive frames.
+``clock_offset``
+    scan-image: seconds (float, default 0, at most 1 s either way) that the camera stamps
+    are behind the lidar's clock: an image stamped ``s`` was taken at lidar time ``s +
+    clock_offset``. The images pair with the sweeps stamped nearest ``s + clock_offset``
+    and, with ``odometry_topic`` / ``world_frame``, the sweeps are deskewed to that time
+    (the lidar's motion to a further camera's image and the velocities too). A rig's
+    further cameras pair with camera 0's images by their stamps as they are (one clock).
 ``frames``, ``max_frames``
     scan-image: which of the paired sweeps to use (:mod:`camlidar.io.frame_selection`, as
     for KITTI: ``frames=0:200:10``, ``max_frames=10`` spread over them); without either, at
@@ -82,7 +91,7 @@ from camlidar.data.pushbroom import PushbroomDrive, PushbroomObservations
 from camlidar.data.rig import CameraRig
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image
-from camlidar.data.sweep_motion import deskew_with_trajectory, lidar_motion
+from camlidar.data.sweep_motion import deskew_with_trajectory, lidar_motion, lidar_twist
 from camlidar.data.time_sync import SyncReport, pair_messages
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
@@ -102,7 +111,10 @@ DEFAULT_TOLERANCE = {"scan-image": 0.05, "motion-lrf": 0.02, "lrf-target": 0.1,
 BAG_KINDS = ("scan-image", "motion-lrf", "lrf-target", "board-scan", "pushbroom-rig")
 _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometry_topic",
             "sync_tolerance", "target", "stamp", "world_frame", "base_frame", "trajectory",
-            "trajectory_times", "frames", "max_frames", "time_range"}
+            "trajectory_times", "frames", "max_frames", "time_range", "clock_offset"}
+# The largest clock_offset accepted: a larger one is a wrong clock or wrong units (ms given
+# for s), not a camera's latency.
+MAX_CLOCK_OFFSET_S = 1.0
 
 
 def is_bag(path: str | Path) -> bool:
@@ -132,6 +144,25 @@ def _tolerance(options: Mapping[str, Any], kind: str) -> float:
     if not (np.isfinite(tol) and tol > 0):
         raise InputFormatError(f"sync_tolerance: must be a positive number of seconds, got {tol}")
     return tol
+
+
+def _clock_offset(options: Mapping[str, Any]) -> float:
+    """Option ``clock_offset``: seconds added to the camera stamps for the lidar's clock."""
+    raw = options.get("clock_offset")
+    if raw is None or raw == "":
+        return 0.0
+    if isinstance(raw, bool):  # float(True) would be 1 s
+        raise InputFormatError(f"option clock_offset: expected seconds, got {raw!r}")
+    try:
+        d = float(raw)
+    except (TypeError, ValueError):
+        raise InputFormatError(f"option clock_offset: expected seconds, got {raw!r}") from None
+    if not (np.isfinite(d) and abs(d) <= MAX_CLOCK_OFFSET_S):
+        raise InputFormatError(
+            f"option clock_offset: expected a finite number of seconds within "
+            f"+-{MAX_CLOCK_OFFSET_S:g}, got {raw!r}"
+        )
+    return d
 
 
 def _topic_list(options: Mapping[str, Any], key: str) -> list[str]:
@@ -229,13 +260,18 @@ def _one_frame(items: list[Any], path: Path, topic: str) -> str:
 
 
 def _pairs(images: list[Any], others: list[Any], tol: float, names: tuple[str, str],
-           path: Path) -> tuple[list[tuple[Any, Any]], SyncReport]:
-    pairs, report = pair_messages(images, others, tol, names=names)
+           path: Path, clock_offset: float = 0.0) -> tuple[list[tuple[Any, Any]], SyncReport]:
+    """Images paired with ``others``, image stamp + ``clock_offset`` against their stamps
+    (the report's ``dt``: other's stamp - image's - clock_offset)."""
+    # pair_messages adds its offset to the b stamps (the others): -clock_offset there is
+    # +clock_offset on the images.
+    pairs, report = pair_messages(images, others, tol, offset=-clock_offset, names=names)
     if not pairs:
+        shifted = f" of its stamp {1000 * clock_offset:+.1f} ms" if clock_offset else ""
         raise InsufficientDataError(
-            f"{path}: no {names[0]} message has a {names[1]} message within {tol} s "
-            f"({len(images)} {names[0]}, {len(others)} {names[1]} messages); check the "
-            "topics, or raise --sync-tolerance"
+            f"{path}: no {names[0]} message has a {names[1]} message within {tol} s"
+            f"{shifted} ({len(images)} {names[0]}, {len(others)} {names[1]} messages); check "
+            "the topics, or raise --sync-tolerance"
         )
     return pairs, report
 
@@ -267,6 +303,7 @@ def _rig_mounting(path: Path, cams: list[tuple[str, Any]], body: str) -> list[An
 
 def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageObservations:
     kind = "scan-image"
+    clock_offset = _clock_offset(options)
     cams = _cameras(path, options, kind, rig=True)
     lidar_topic = _text(options, "lidar_topic", True, kind)
     assert lidar_topic is not None
@@ -279,10 +316,11 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
     cloud_stamps = rosbag.read_stamps(path, lidar_topic, "cloud", **rd.sensors)
     lidar_frame = _one_frame(cloud_stamps, path, lidar_topic)
     names = ("camera", "lidar") if not others else (camera.frame, "lidar")
-    pairs, report = _pairs(image_stamps, cloud_stamps, tol, names, path)
+    pairs, report = _pairs(image_stamps, cloud_stamps, tol, names, path, clock_offset)
     reports = [report]
-    # Every further camera pairs with camera 0's kept images; a sweep is used when every
-    # camera of the rig has an image of it. per_camera: pair -> that camera's image index.
+    # Every further camera pairs with camera 0's paired images (camera stamps both: no
+    # clock_offset between them); a sweep is used when every camera of the rig has an image
+    # of it. per_camera: pair -> that camera's image index.
     per_camera: list[dict[int, int]] = []
     for topic, cam in others:
         _, rep = pair_messages([img for img, _ in pairs], _image_stamps(path, topic, cam, rd),
@@ -306,15 +344,16 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
               for (topic, cam), m in zip(others, per_camera, strict=True)]
     images_kept = [tuple(shot[n] for shot in shots) for n in range(len(keep))]
     motions: list[tuple[np.ndarray, ...] | None] = [None] * len(keep)
+    twists: list[tuple[np.ndarray, ...] | None] = [None] * len(keep)
     deskew = _lidar_trajectory(path, options, lidar_frame, rd)
     deskew_note = None
     if deskew is not None:
-        clouds_kept, motions, deskew_note = _deskewed(
-            deskew, clouds_kept, images_kept, f"{path}: topic {lidar_topic!r}")
+        clouds_kept, motions, twists, deskew_note = _deskewed(
+            deskew, clouds_kept, images_kept, f"{path}: topic {lidar_topic!r}", clock_offset)
     # labelled by the sweep's position on the lidar topic, so a frame can be found again
     frames = tuple(
         ScanImageFrame(clouds_kept[n], images_kept[n], f"{int(report.pairs[k][1]):04d}",
-                       motions[n])
+                       motions[n], twists[n])
         for n, k in enumerate(keep)
     )
     nominal = _static(path, camera.frame, lidar_frame)
@@ -329,29 +368,39 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
 
 def _deskewed(
     deskew: tuple[Trajectory, str], clouds: list[Any], shots: list[tuple[Image, ...]],
-    where: str,
-) -> tuple[list[Any], list[tuple[np.ndarray, ...] | None], str]:
+    where: str, clock_offset: float = 0.0,
+) -> tuple[list[Any], list[tuple[np.ndarray, ...] | None], list[tuple[np.ndarray, ...] | None],
+           str]:
     """Each sweep deskewed to its camera-0 image's time and, for a rig, each further
-    camera's lidar motion from that time to its own image's; with the report line."""
+    camera's lidar motion from that time to its own image's; every camera's (6,) lidar
+    twist at its image's time; with the report line. The image times are on the lidar's
+    clock: stamp + ``clock_offset``."""
     traj, source = deskew
     out, motions, shifts = [], [], []
+    twists: list[tuple[np.ndarray, ...] | None] = []
     for n, (cloud, shot) in enumerate(zip(clouds, shots, strict=True)):
         what = f"{where}: sweep {n} (stamp {cloud.stamp:.6f} s)"
-        fixed, shift = deskew_with_trajectory(cloud, traj, shot[0].stamp, what)
+        times = [img.stamp + clock_offset for img in shot]
+        fixed, shift = deskew_with_trajectory(cloud, traj, times[0], what)
         out.append(fixed)
         shifts.append(shift)
         # A rig's further cameras may take their images at other instants (cameras on
         # separate clocks): the lidar's motion from camera 0's time to each one's.
         motions.append(None if len(shot) == 1 else (np.eye(4), *(
-            lidar_motion(traj, shot[0].stamp, img.stamp, f"{what}, camera {img.frame!r}")
-            for img in shot[1:])))
+            lidar_motion(traj, times[0], t, f"{what}, camera {img.frame!r}")
+            for img, t in zip(shot[1:], times[1:], strict=True))))
+        twists.append(tuple(lidar_twist(traj, t, f"{what}, camera {img.frame!r}")
+                            for img, t in zip(shot, times, strict=True)))
     note = (f"{len(out)} sweeps deskewed to their images' times with {source} "
             f"(points moved by up to {100 * max(shifts):.1f} cm)")
+    if clock_offset != 0.0:
+        note += (f"; camera stamps {1000 * clock_offset:+.1f} ms as the lidar's clock "
+                 "(clock_offset)")
     if len(shots[0]) > 1:
         dt = max(abs(img.stamp - shot[0].stamp) for shot in shots for img in shot)
         note += (f"; the rig's images are up to {1000 * dt:.1f} ms from camera 0's, the "
                  "lidar's motion to each one's time applied per camera")
-    return out, motions, note
+    return out, motions, twists, note
 
 
 def _lidar_trajectory(path: Path, options: Mapping[str, Any], lidar_frame: str,
@@ -558,6 +607,7 @@ _KIND_ONLY = {
     "trajectory_times": ("pushbroom-rig",),
     "frames": ("scan-image",),
     "max_frames": ("scan-image",),
+    "clock_offset": ("scan-image",),
     "target": ("lrf-target", "board-scan"),
     "sync_tolerance": tuple(DEFAULT_TOLERANCE),
 }
