@@ -14,6 +14,7 @@ has distortion, so the kernel only needs ``K``).
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from dataclasses import dataclass, replace
@@ -46,7 +47,7 @@ from camlidar.costs.statistics import (
     smooth_histogram,
 )
 from camlidar.data.scan_image import ScanImageObservations
-from camlidar.errors import InputFormatError, InsufficientDataError
+from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 
@@ -85,6 +86,11 @@ class PreparedPairs:
             points first), or None: what :meth:`with_intensity` reads another reflectivity by.
         frames_without_lines: how many of the frames' clouds had no laser lines
             (:func:`~camlidar.costs.laser_lines.contrast_grid`), taken by angle instead.
+        twist: (n_pairs, 6) the lidar's velocity ``(v, omega)`` (m/s, rad/s, lidar frame)
+            at each pair's image time (``ScanImageFrame.lidar_twist_at_image``), or None
+            when some frame lacks it.
+        pair_motion: (n_pairs, 4, 4) a further motion of each pair's points before the
+            candidate (:meth:`with_clock_offset`), or None (identity).
     """
 
     P: F32
@@ -98,6 +104,8 @@ class PreparedPairs:
     labels: list[str]
     source: NDArray[np.int64] | None = None
     frames_without_lines: int = 0
+    twist: F64 | None = None
+    pair_motion: F64 | None = None
 
     def with_intensity(self, obs: ScanImageObservations) -> PreparedPairs:
         """The same pairs with the reflectivity of ``obs``'s clouds (same frames and points,
@@ -121,13 +129,29 @@ class PreparedPairs:
         """Number of scan–image pairs."""
         return int(self.pair_camera.size)
 
+    def with_clock_offset(self, offset_s: float) -> PreparedPairs:
+        """The same pairs with every image taken ``offset_s`` seconds later on the lidar's
+        clock than its stamp says: pair k's points move by ``se3_exp(-offset_s * twist[k])``
+        into the lidar frame of then (first order in the offset: the velocity is taken as
+        constant over it). Raises InputFormatError when the pairs have no twists."""
+        if self.twist is None:
+            raise InputFormatError(
+                "a clock offset needs the lidar's motion at each image "
+                "(ScanImageFrame.lidar_twist_at_image)"
+            )
+        motion = np.stack([se3.se3_exp(-float(offset_s) * xi) for xi in self.twist])
+        return replace(self, pair_motion=motion)
+
     def pair_transforms(self, T_rig_lidar: F64) -> NDArray[np.float32]:
-        """(M, 4, 4) candidates -> (M, n_pairs, 3, 4) float32 ``T_cam_lidar`` per pair."""
+        """(M, 4, 4) candidates -> (M, n_pairs, 3, 4) float32 ``T_cam_lidar`` per pair
+        (times ``pair_motion`` when set)."""
         Tr = np.asarray(T_rig_lidar, dtype=np.float64).reshape(-1, 4, 4)
         # (n_cam, 3, 4) @ (M, 1, 4, 4) -> (M, n_cam, 3, 4): a stacked matmul, about 2 us
         # less than einsum (of about 0.6 ms a full evaluation at 10^5 points).
-        Tc = np.matmul(self.T_cam_rig[:, :3, :], Tr[:, None])
-        return np.ascontiguousarray(Tc[:, self.pair_camera], dtype=np.float32)
+        Tc = np.matmul(self.T_cam_rig[:, :3, :], Tr[:, None])[:, self.pair_camera]
+        if self.pair_motion is not None:
+            Tc = np.matmul(Tc, self.pair_motion[None])
+        return np.ascontiguousarray(Tc, dtype=np.float32)
 
 
 def _pinhole_image(cam: object, grey: F32) -> tuple[F32, F64]:
@@ -373,6 +397,8 @@ def prepare_pairs(
     T_ref = se3.validate_transform(T_rig_lidar_ref, "initial T_rig_lidar", tol=1e-5)
     Ps, Is, Ws, starts, cams, intr, greys, labels = [], [], [], [0], [], [], [], []
     srcs, base, without_lines = [], 0, 0
+    twists: list[F64] | None = (
+        [] if all(fr.lidar_twist_at_image is not None for fr in obs.frames) else None)
     tan_m = math.tan(math.radians(fov_margin_deg))
     for fr in obs.frames:
         xyz = fr.cloud.xyz
@@ -418,6 +444,9 @@ def prepare_pairs(
             cams.append(c)
             intr.append([fx, fy, cx, cy])
             greys.append(grey)
+            if twists is not None:
+                assert fr.lidar_twist_at_image is not None
+                twists.append(np.asarray(fr.lidar_twist_at_image[c], dtype=np.float64))
             labels.append(f"{fr.label} {cam.frame}".strip())
         base += xyz.shape[0]
     if starts[-1] == 0:
@@ -437,6 +466,7 @@ def prepare_pairs(
         labels=labels,
         source=np.concatenate(srcs).astype(np.int64),
         frames_without_lines=without_lines,
+        twist=None if twists is None else np.stack(twists),
     )
 
 
@@ -600,6 +630,18 @@ class HistogramCost:
     def n_points(self) -> int:
         """Points that can vote (after the reflectivity and visibility filters)."""
         return int(self._P3.shape[1])
+
+    def with_clock_offset(self, offset_s: float) -> HistogramCost:
+        """This cost with the images ``offset_s`` seconds later on the lidar's clock
+        (:meth:`PreparedPairs.with_clock_offset`). It shares the laid-out points and
+        images, ``min_votes`` and the smoothing bandwidth, which must already be fixed (one
+        call first), so that scores at different offsets compare."""
+        if self.smoothing and self._bandwidth is None:
+            raise CalibrationError("with_clock_offset: evaluate the cost once first (the "
+                                   "smoothing bandwidth is fixed by its first histogram)")
+        out = copy.copy(self)
+        out.pairs = self.pairs.with_clock_offset(offset_s)
+        return out
 
     def histograms(self, T_rig_lidar: F64) -> F64:
         """(M, bins, bins) raw joint histograms of (M, 4, 4) candidates (counts)."""

@@ -22,6 +22,11 @@ Pipeline, all on ``T_rig_lidar`` (rig = first camera):
 4. covariance: the CRLB (seed 002 eq. 12–14) of the histogram model at the estimate, times
    the effective-sample-size factor of the votes' spatial correlation.
 
+With ``estimate_clock_offset`` (histogram statistics; data that carry the lidar's velocity at
+each image) a camera–lidar clock offset is estimated after the local stage, as the peak of
+the statistic's profile over offsets, and its uncertainty joins the pose's
+(:mod:`camlidar.methods.targetless_clock`).
+
 The histogram statistics compare reflectivity with the image's *local contrast*
 (``contrast_px``, :func:`camlidar.costs.scan_image_cost.local_contrast`), not its raw grey
 level: on KITTI the raw grey level makes MI prefer a pose 4° / 55 cm from the truth. The
@@ -68,6 +73,12 @@ from camlidar.errors import (
 )
 from camlidar.geometry import se3
 from camlidar.methods.registry import CalibrateFn, Method, option_int, register
+from camlidar.methods.targetless_clock import (
+    ClockOffsetFit,
+    check_motion_spread,
+    clock_offset_covariance,
+    fit_clock_offset,
+)
 from camlidar.optim.barzilai_borwein import AscentResult, barzilai_borwein_ascent
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.crlb import block_inflation, crlb_covariance, score_table
@@ -142,6 +153,10 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     "global_step_cm": 16.0,
     "coarse_statistic": "own,edge",
     "rough_guess_check": True,
+    # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
+    # (needs the lidar's velocity at each image and frames at different speeds or turns)
+    "estimate_clock_offset": False,
+    "clock_offset_bound_s": 0.05,
 }
 EDGE_DEFAULTS: dict[str, Any] = {**DEFAULTS, "restarts": 2}
 QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
@@ -596,6 +611,17 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option contrast_px: expected >= 0 (0 = plain grey), got {config['contrast_px']!r}"
         )
+    estimate_clock = config.get("estimate_clock_offset", False)
+    if not isinstance(estimate_clock, bool):
+        raise InputFormatError(
+            f"option estimate_clock_offset: expected true or false, got {estimate_clock!r}"
+        )
+    clock_bound = config.get("clock_offset_bound_s", 0.05)
+    if (isinstance(clock_bound, bool) or not isinstance(clock_bound, (int, float))
+            or not 0.0 < float(clock_bound) <= 1.0):
+        raise InputFormatError(
+            f"option clock_offset_bound_s: expected 0 < seconds <= 1, got {clock_bound!r}"
+        )
     T_start, start_src = _start(obs, initial)
     if not isinstance(config.get("reflectivity_contrast", False), bool):
         raise InputFormatError(
@@ -617,6 +643,8 @@ def calibrate_scan_image(
     # the reflectivity's local contrast, whose peak is the unbiased one. Same points and
     # images, so only the reflectivity is swapped.
     coarse_pairs = pairs if obs_c is obs else pairs.with_intensity(obs)
+    # before the search: data that cannot tell a clock offset fail in a moment, not after it
+    motion_spread = check_motion_spread(pairs) if estimate_clock else None
     if statistic != "edge":
         inten = pairs.intensity[np.isfinite(pairs.intensity)]
         if inten.size and float(np.ptp(inten)) == 0.0:
@@ -871,6 +899,22 @@ def calibrate_scan_image(
             fine = compass_search(cost, fchart, start_step=0.5, min_step=final_step)
             evals += fine.evaluations
             T = fchart.transform(fine.s)
+    clock: ClockOffsetFit | None = None
+    if estimate_clock:
+        assert isinstance(raw_cost, HistogramCost)
+        raw_cost(T[None])  # the smoothing bandwidth fixed, shared by every offset
+
+        def refine(c: HistogramCost, T0: F64) -> tuple[F64, float, int]:
+            # the final search's compass steps, from a neighbouring offset's pose
+            ch = PoseChart(T0)
+            r = compass_search(_bounded(c, T_start, max_m, max_rad), ch, start_step=1.0,
+                               min_step=max(final_step, 0.02))
+            return ch.transform(r.s), float(r.value), r.evaluations
+
+        clock = fit_clock_offset(raw_cost, T, float(clock_bound), refine)
+        evals += clock.evaluations
+        T = clock.T
+        cost = _bounded(clock.cost, T_start, max_m, max_rad)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
@@ -882,6 +926,7 @@ def calibrate_scan_image(
     cov = None
     crlb: F64 | None = None
     inflation = float("nan")
+    clock_sigma = clock_sigma0 = float("nan")
     crlb_note = ""
     block_px = float(config.get("covariance_block_px", 64.0))
     if not block_px >= 1.0:
@@ -901,7 +946,11 @@ def calibrate_scan_image(
                     contrast_px=float(config.get("contrast_px", 0.0)),
                 )
             )
-            cov, crlb, inflation = _covariance(hc, T, block_px)
+            if clock is None:
+                cov, crlb, inflation = _covariance(hc, T, block_px)
+            else:
+                cov, crlb, inflation, clock_sigma, clock_sigma0 = clock_offset_covariance(
+                    hc, T, clock.offset_s, block_px)
         except DegenerateConfigurationError as exc:
             crlb_note = str(exc)
         except InsufficientDataError as exc:
@@ -951,12 +1000,25 @@ def calibrate_scan_image(
         "seconds": round(time.perf_counter() - t0, 3),
         "covariance": "CRLB (seed 002 eq. 14) times the effective-sample-size factor of "
         f"correlated votes (score scatter over {block_px:g} px image blocks)"
+        + (", the pose's marginal of the joint (pose, clock offset) information"
+           if clock is not None else "")
         + (" plus the frame jackknife's covariance" if jk is not None else "")
         if cov is not None
         else f"none: {crlb_note or 'disabled'}",
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
+    if clock is not None and motion_spread is not None:
+        # camera stamp + offset = the lidar clock's time of the image
+        diag["clock_offset_ms"] = round(1000.0 * clock.offset_s, 3)
+        if np.isfinite(clock_sigma):
+            diag["clock_offset_sigma_ms"] = round(1000.0 * clock_sigma, 3)
+            diag["clock_offset_crlb_sigma_ms"] = round(1000.0 * clock_sigma0, 3)
+        diag["clock_offset_profile"] = [[round(1000.0 * d, 3), round(v, 6)]
+                                        for d, v in sorted(clock.profile)]
+        diag["motion_spread"] = {"speed_m_s": round(motion_spread[0], 3),
+                                 "turn_rate_deg_s": round(float(np.degrees(motion_spread[1])),
+                                                          3)}
     if rough is not None and rough["rough"]:
         diag["note"] = (
             "the initial guess looked rough: a rotation "

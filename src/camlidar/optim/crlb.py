@@ -65,14 +65,17 @@ def fisher_information(
 
 
 def block_inflation(
-    info: F64, point_scores: F64, blocks: NDArray[np.int64], min_blocks: int = 30
+    info: F64, point_scores: F64, blocks: NDArray[np.int64], min_blocks: int = 30,
+    info_inverse: F64 | None = None,
 ) -> float:
-    """Effective-sample-size factor ``tau = trace(I^-1 J) / 6`` of correlated votes (>= 0).
+    """Effective-sample-size factor ``tau = trace(I^-1 J) / k`` of correlated votes (>= 0),
+    ``k`` parameters (6 for the pose; ``info_inverse`` given when ``k`` is not 6 or the
+    caller inverted ``info`` already).
 
     Eq. 13 multiplies one vote's information by the number of votes, as if votes were
     independent. Neighbouring lidar points sample overlapping, correlated pixels (bilinear
     sampling, blur, texture patches), so their scores ``d log p(x_i, y_i) / d xi``
-    (``point_scores`` (n, 6)) move together and the spread of the total score is larger
+    (``point_scores`` (n, k)) move together and the spread of the total score is larger
     than ``I``. Summing the scores over spatial ``blocks`` (n,) larger than that correlation
     and taking the scatter of the block sums (batch means) measures that spread, ``J``;
     ``tau`` is how many votes count as one (1 = independent), and ``tau * I^-1`` the
@@ -90,10 +93,11 @@ def block_inflation(
             "overlap between the clouds and the images to state an uncertainty"
         )
     S = S - S.mean(axis=0, keepdims=True)
-    sums = np.zeros((ids.size, 6))
+    sums = np.zeros((ids.size, S.shape[1]))
     np.add.at(sums, inv, S)
     J = sums.T @ sums
-    return float(np.trace(crlb_covariance(info) @ J) / 6.0)
+    cov = crlb_covariance(info) if info_inverse is None else info_inverse
+    return float(np.trace(cov @ J) / S.shape[1])
 
 
 def crlb_covariance(info: F64, max_sigma: tuple[float, float] = (10.0, 1.0)) -> F64:

@@ -1,0 +1,164 @@
+"""A camera-lidar clock offset estimated with the pose (option ``estimate_clock_offset``), in
+simulation where the truth is exact: the simulated camera clock runs ``image_delay`` behind
+the lidar's while the car drives at different speeds, so each image is taken further along
+than its stamp says."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from camlidar.cli.main import main
+from camlidar.costs.scan_image_cost import HistogramCost, prepare_pairs
+from camlidar.errors import (
+    CalibrationError,
+    DegenerateConfigurationError,
+    InputFormatError,
+)
+from camlidar.geometry import se3
+from camlidar.io.calibration_file import load_result
+from camlidar.io.dataset import write_dataset
+from camlidar.methods.registry import get_method, resolve_config
+from camlidar.sim.registry import SimulatedDataset
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+
+def _street(image_delay: float, speed_spread: float = 3.0, noise: bool = True,
+            n_scans: int = 10, **kw: Any) -> SimulatedDataset:
+    noise_kw = {} if noise else {"reflectivity_noise": 0.0, "image_noise": 0.0}
+    return simulate_spinning_lidar(0, scene="street", n_scans=n_scans, width=414, height=125,
+                                   speed=5.0, speed_spread=speed_spread, deskewed=True,
+                                   image_delay=image_delay, **noise_kw, **kw)
+
+
+def _run(ds: SimulatedDataset, **options: Any) -> tuple[NDArray[np.float64], dict[str, Any]]:
+    """`mi` from the truth without the global stage: (rho cm, phi deg) error, diagnostics."""
+    m = get_method("mi")
+    cfg = resolve_config(m, {"global_search": False, **options})
+    T_true = ds.truth.primary.T
+    res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
+    xi = se3.se3_log(res.primary.T @ se3.inverse(T_true))
+    return np.r_[xi[:3] * 100, np.degrees(xi[3:])], dict(res.diagnostics)
+
+
+@pytest.fixture(scope="module")
+def late_camera() -> SimulatedDataset:
+    # 10 stops at 2-8 m/s, the camera clock 30 ms behind: 6-24 cm further along than stamped
+    return _street(0.03)
+
+
+def test_the_offset_is_found_and_the_pose_comes_back(late_camera: SimulatedDataset) -> None:
+    speeds = [f.lidar_twist_at_image[0][0] for f in late_camera.observations.frames]
+    assert 2.0 <= min(speeds) and max(speeds) <= 8.0 and max(speeds) - min(speeds) > 2.0
+    # measured: without the offset the pose slides 14.2 cm along the optical axis (the mean
+    # speed times 30 ms); with it the offset is 28.82 +- 2.52 ms (CRLB 1.86 ms) and the pose
+    # within 0.41 cm / 0.020 deg, the optical axis's sigma 11.8 mm instead of 3.5 mm
+    plain, _ = _run(late_camera)
+    assert plain[2] < -10.0
+    err, diag = _run(late_camera, estimate_clock_offset=True)
+    offset, sigma = diag["clock_offset_ms"], diag["clock_offset_sigma_ms"]
+    assert abs(offset - 30.0) < max(3.0 * sigma, 1.0) and 0.5 < sigma < 6.0
+    assert np.all(np.abs(err[:3]) < 1.0) and np.all(np.abs(err[3:]) < 0.04)
+    assert diag["clock_offset_crlb_sigma_ms"] <= sigma
+    # the pose's covariance includes the offset's uncertainty: wider along the optical axis
+    assert diag["sigma_mm"][2] > 5.0
+    assert "clock offset" in diag["covariance"]
+    profile = np.array(diag["clock_offset_profile"])
+    assert profile[:, 0].min() == -50.0 and profile[:, 0].max() == 50.0
+    # the estimate is the best offset tried (scores rounded to 1e-6 in the diagnostics)
+    assert profile[profile[:, 0] == offset, 1][0] == profile[:, 1].max()
+    assert diag["motion_spread"]["speed_m_s"] > 2.0
+
+
+def test_the_command_prints_the_offset_of_a_written_dataset(
+    late_camera: SimulatedDataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the twists travel through the dataset folder; the method's defaults from the data's
+    # nominal (5 cm / 2 deg off; measured 28.62 ms, the pose 0.027 deg / 7.2 mm off)
+    folder = write_dataset("scan-image", late_camera.observations, tmp_path / "ds")
+    out = tmp_path / "r.yaml"
+    assert main(["calibrate", "mi", str(folder), "estimate_clock_offset=true",
+                 "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    line = next(x for x in printed.splitlines() if "clock offset:" in x)
+    value = float(line.split("clock offset:")[1].split("+-")[0])
+    assert abs(value - 30.0) < 6.0
+    assert "(camera stamp + offset = the lidar clock's time of the image)" in line
+    res = load_result(out)
+    assert res.diagnostics["clock_offset_ms"] == pytest.approx(value, abs=0.01)
+    err = se3.se3_log(res.primary.T @ se3.inverse(late_camera.truth.primary.T))
+    assert np.linalg.norm(err[:3]) < 0.015 and np.degrees(np.linalg.norm(err[3:])) < 0.06
+
+
+def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:
+    # measured noise-free: 30.15 ms (sigma 1.3 ms) and the pose within 0.39 cm / 0.016 deg,
+    # the statistic's own noise-free offset on this street at 414 x 125
+    err, diag = _run(_street(0.03, noise=False), estimate_clock_offset=True)
+    assert abs(diag["clock_offset_ms"] - 30.0) < 1.0
+    assert np.all(np.abs(err[:3]) < 0.6) and np.all(np.abs(err[3:]) < 0.03)
+
+
+def test_a_constant_speed_cannot_tell_the_offset_from_the_mount() -> None:
+    # every frame at 5 m/s turning alike: the offset is one fixed transform; refused before
+    # the search, naming the spreads
+    ds = _street(0.03, speed_spread=0.0, n_scans=3, yaw_rate=0.1)
+    with pytest.raises(DegenerateConfigurationError, match="moves alike at every image"):
+        _run(ds, estimate_clock_offset=True)
+
+
+def test_data_without_the_lidar_s_motion_are_refused() -> None:
+    still = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63)
+    assert still.observations.frames[0].lidar_twist_at_image is None
+    with pytest.raises(InputFormatError, match="do not carry the lidar's motion"):
+        _run(still, estimate_clock_offset=True)
+
+
+def test_an_offset_beyond_the_bound_is_reported_not_clipped() -> None:
+    with pytest.raises(CalibrationError, match=r"highest at the search bound \(\+20 ms\)"):
+        _run(_street(0.06, n_scans=6), estimate_clock_offset=True, clock_offset_bound_s=0.02)
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"estimate_clock_offset": "yes"}, "estimate_clock_offset"),
+    ({"estimate_clock_offset": True, "clock_offset_bound_s": 0}, "clock_offset_bound_s"),
+    ({"estimate_clock_offset": True, "clock_offset_bound_s": 2.0}, "clock_offset_bound_s"),
+])
+def test_bad_options(options: dict[str, Any], match: str) -> None:
+    ds = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63,
+                                 speed=3.0, speed_spread=1.0, deskewed=True)
+    with pytest.raises(InputFormatError, match=match):
+        _run(ds, **options)
+
+
+def test_edge_has_no_clock_offset_option() -> None:
+    with pytest.raises(InputFormatError, match="estimate_clock_offset"):
+        resolve_config(get_method("edge"), {"estimate_clock_offset": True})
+
+
+def test_the_offset_moves_each_pair_along_its_own_twist() -> None:
+    ds = simulate_spinning_lidar(1, scene="garage", n_scans=2, width=207, height=63,
+                                 speed=4.0, speed_spread=2.0, yaw_rate=0.2, deskewed=True)
+    obs = ds.observations
+    T = ds.truth.primary.T
+    pairs = prepare_pairs(obs, T)
+    assert pairs.twist is not None and pairs.twist.shape == (2, 6)
+    for k, fr in enumerate(obs.frames):
+        np.testing.assert_array_equal(pairs.twist[k], fr.lidar_twist_at_image[0])
+    moved = pairs.with_clock_offset(0.04)
+    got = moved.pair_transforms(T[None])[0]
+    for k in range(2):
+        want = T @ se3.se3_exp(-0.04 * pairs.twist[k])
+        np.testing.assert_allclose(got[k], want[:3], rtol=0, atol=1e-6)  # float32
+    np.testing.assert_array_equal(pairs.with_clock_offset(0.0).pair_transforms(T[None]),
+                                  pairs.pair_transforms(T[None]))
+    cost = HistogramCost(pairs, "mi")
+    with pytest.raises(CalibrationError, match="evaluate the cost once first"):
+        cost.with_clock_offset(0.01)
+    base = float(cost(T[None])[0])
+    assert float(cost.with_clock_offset(0.0)(T[None])[0]) == base
+    assert float(cost.with_clock_offset(0.04)(T[None])[0]) != base
