@@ -24,6 +24,7 @@ from bag_calibrate_support import (
     write_moving_bag,
 )
 
+from camlidar.cli.main import main
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
@@ -166,3 +167,18 @@ def test_clock_offset_is_for_scan_image_only(bags: dict[float, Path]) -> None:
     # a string of seconds, as from a config file, is read
     ok = read_bag_observations(bags[0.03], _opts(odometry_topic=ODOM, clock_offset="0.03"))
     assert "+30.0 ms" in ok.deskew_report
+
+
+def test_estimating_an_offset_from_a_drive_at_one_speed_is_refused(
+        bags: dict[float, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The command's path: the bag's drive keeps 4 m/s and 0.19 rad/s at every image, so a
+    # clock offset is one fixed transform; refused at once with one line, nothing written.
+    out = tmp_path / "r.yaml"
+    code = main(["calibrate", "mi", str(bags[0.03]), "estimate_clock_offset=true",
+                 "--camera-topic", RIG, "--lidar-topic", CLOUD, "--odometry-topic", ODOM,
+                 "--sync-tolerance", "0.06", "--data-option", "clock_offset=0.03",
+                 "-o", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 1 and not out.exists()
+    assert err.startswith("camlidar calibrate: error: estimate_clock_offset: the lidar moves "
+                          "alike at every image") and "\n" not in err
