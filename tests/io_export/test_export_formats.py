@@ -126,6 +126,20 @@ def test_kalibr_yaml() -> None:
     assert doc["cam0"]["parent_frame"] == "cam0" and doc["cam0"]["child_frame"] == "lidar"
 
 
+def test_a_clock_offset_travels_as_kalibr_timeshift_and_in_json() -> None:
+    res = CalibrationResult("mi", _result().extrinsics,
+                            {"clock_offset_ms": 28.62, "clock_offset_sigma_ms": 2.6})
+    doc = yaml.safe_load(export_text(res, "kalibr"))
+    assert doc["cam0"]["timeshift_cam_lidar"] == 0.02862  # t_lidar = t_cam + shift
+    # the same shift whichever way the matrix is written
+    inv = yaml.safe_load(export_text(res, "kalibr", parent="lidar", child="cam0"))
+    assert inv["lidar"]["timeshift_cam_lidar"] == 0.02862
+    assert "timeshift" not in export_text(_result(), "kalibr")
+    j = json.loads(export_text(res, "json"))
+    assert j["clock_offset_s"] == 0.02862 and j["clock_offset_sigma_s"] == 0.0026
+    assert "clock_offset_s" not in json.loads(export_text(_result(), "json"))
+
+
 def test_kitti_line() -> None:
     text = export_text(_result(), "kitti")
     rows = {}

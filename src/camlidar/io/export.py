@@ -17,9 +17,12 @@ Each output states that direction in a comment or a field, with the frame names.
 * ``kalibr``: Kalibr's camchain style, ``T_a_b`` maps b into a (Kalibr's ``T_cam_imu`` maps IMU
   points into the camera, ``T_cn_cnm1`` maps camera n-1 into camera n), so camlidar's matrix is
   written unchanged under the name ``T_cam_lidar``.
+  A result with a camera–lidar clock offset (``estimate_clock_offset``) adds Kalibr's
+  ``timeshift_cam_<sensor>`` (seconds, ``t_sensor = t_cam + timeshift``, as Kalibr's
+  ``timeshift_cam_imu``) when the transform links a camera and the lidar.
 * ``kitti``: ``Tr_velo_to_cam: r11 r12 r13 tx r21 ... tz``, the top 3x4 block row-major, with
   ``x_cam = Tr_velo_to_cam @ x_velo``: KITTI's "velo to cam" reads from-to, the same matrix.
-* ``json``: everything, for scripts.
+* ``json``: everything, for scripts (with ``clock_offset_s`` and its sigma when estimated).
 
 Floats are written with ``repr``: the shortest text that reads back to the same double, so
 the matrix rebuilt from any of these outputs matches the result to rounding of the Euler or
@@ -138,9 +141,20 @@ def _matrix_rows(T: np.ndarray, indent: str) -> str:
     )
 
 
-def _kalibr(e: Extrinsic) -> str:
+def _clock_offset(result: CalibrationResult) -> tuple[float, float | None] | None:
+    """(seconds, sigma seconds or None) of an estimated camera-lidar clock offset, or None."""
+    d = result.diagnostics
+    ms = d.get("clock_offset_ms")
+    if isinstance(ms, bool) or not isinstance(ms, (int, float)):
+        return None
+    sigma = d.get("clock_offset_sigma_ms")
+    return float(ms) / 1000.0, (float(sigma) / 1000.0 if isinstance(sigma, (int, float))
+                                and not isinstance(sigma, bool) else None)
+
+
+def _kalibr(e: Extrinsic, clock: tuple[float, float | None] | None) -> str:
     key = f"T_{_role(e.parent)}_{_role(e.child)}"
-    return (
+    text = (
         "# Kalibr-style extrinsic. Kalibr names a matrix T_a_b when it maps b-frame points into\n"
         "# frame a: T_cam_imu maps IMU points into the camera, T_cn_cnm1 maps camera n-1 into\n"
         f"# camera n. Here {key} = {_direction(e)}.\n"
@@ -150,6 +164,16 @@ def _kalibr(e: Extrinsic) -> str:
         + f"  parent_frame: {e.parent}\n"
         f"  child_frame: {e.child}\n"
     )
+    roles = (_role(e.parent), _role(e.child))
+    if clock is not None and roles.count("cam") == 1:
+        # the offset is between the cameras' clock and the lidar's, whichever way the
+        # transform is written
+        other = roles[1] if roles[0] == "cam" else roles[0]
+        sigma = "" if clock[1] is None else f", 1-sigma {_num(clock[1])} s"
+        text += (f"  # t_{other} = t_cam + timeshift_cam_{other} (seconds{sigma}; "
+                 "camlidar's clock_offset)\n"
+                 f"  timeshift_cam_{other}: {_num(clock[0])}\n")
+    return text
 
 
 def _kitti(e: Extrinsic) -> str:
@@ -183,6 +207,12 @@ def _json(e: Extrinsic, result: CalibrationResult) -> str:
         "convention": se3.CONVENTION,
         "method": result.method,
     }
+    clock = _clock_offset(result)
+    if clock is not None:
+        doc["clock_offset_s"] = clock[0]
+        doc["clock_offset_sigma_s"] = clock[1]
+        doc["clock_offset_convention"] = ("an image stamped s by the camera was taken at "
+                                          "lidar time s + clock_offset_s")
     return json.dumps(doc, indent=2) + "\n"
 
 
@@ -203,7 +233,9 @@ def export_text(
             raise InputFormatError(f"export: frame name {name!r} must be non-empty, no spaces")
     if fmt == "json":
         return _json(e, result)
-    return {"tf": _tf, "tf2": _tf2, "urdf": _urdf, "kalibr": _kalibr, "kitti": _kitti}[fmt](e)
+    if fmt == "kalibr":
+        return _kalibr(e, _clock_offset(result))
+    return {"tf": _tf, "tf2": _tf2, "urdf": _urdf, "kitti": _kitti}[fmt](e)
 
 
 def write_export(text: str, path: str | Path) -> Path:
