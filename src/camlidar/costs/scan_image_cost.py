@@ -678,6 +678,15 @@ class HistogramCost:
                 )
         return hist
 
+    def pdfs(self, T_rig_lidar: F64) -> tuple[F64, F64]:
+        """((M, bins, bins) joint pdfs, (M,) votes) of (M, 4, 4) candidates: the histograms
+        smoothed as the statistic sees them and normalised (the CRLB's model)."""
+        h = self.histograms(T_rig_lidar)
+        votes = h.sum(axis=(1, 2))
+        hs = self.smoothed(h)
+        tot = hs.sum(axis=(1, 2), keepdims=True)
+        return hs / np.where(tot > 0, tot, 1.0), votes
+
     def _fix_bandwidth(self, hist: F64) -> tuple[float, float]:
         if self._bandwidth is None:
             self._bandwidth = silverman_bandwidth(hist.reshape(-1, self.bins, self.bins)[0])

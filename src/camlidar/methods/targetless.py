@@ -292,15 +292,7 @@ def _covariance(cost: HistogramCost, T: F64, block_px: float) -> tuple[F64, F64,
     (:func:`camlidar.optim.crlb.block_inflation`, ``block_px`` image tiles).
     """
     chart = PoseChart(T)
-
-    def pdfs(Ts: F64) -> tuple[F64, F64]:
-        h = cost.histograms(Ts)
-        votes = h.sum(axis=(1, 2))
-        hs = cost.smoothed(h) if cost.smoothing else h
-        tot = hs.sum(axis=(1, 2), keepdims=True)
-        return hs / np.where(tot > 0, tot, 1.0), votes
-
-    p, score, n = score_table(pdfs, chart, h=1.0)
+    p, score, n = score_table(cost.pdfs, chart, h=1.0)
     flat = score.reshape(6, -1)
     info = n * (flat * p.reshape(-1)[None]) @ flat.T
     info = 0.5 * (info + info.T)

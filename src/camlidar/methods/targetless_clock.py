@@ -27,7 +27,7 @@ from scipy.optimize import minimize_scalar
 
 from camlidar.costs.scan_image_cost import HistogramCost, PreparedPairs
 from camlidar.errors import CalibrationError, DegenerateConfigurationError, InputFormatError
-from camlidar.optim.crlb import block_inflation, score_table
+from camlidar.optim.crlb import block_inflation, information_inverse, score_table
 from camlidar.optim.pose_search import PoseChart
 
 __all__ = [
@@ -169,34 +169,18 @@ def clock_offset_covariance(
     or the offset's sigma exceeds a second.
     """
     at = cost.with_clock_offset(offset_s)
-    chart = PoseChart(T)
-
-    def pdfs_of(c: HistogramCost) -> Callable[[F64], tuple[F64, F64]]:
-        def pdfs(Ts: F64) -> tuple[F64, F64]:
-            h = c.histograms(Ts)
-            votes = h.sum(axis=(1, 2))
-            hs = c.smoothed(h) if c.smoothing else h
-            tot = hs.sum(axis=(1, 2), keepdims=True)
-            return hs / np.where(tot > 0, tot, 1.0), votes
-        return pdfs
-
-    p, score6, n = score_table(pdfs_of(at), chart, h=1.0)
-    plus, _ = pdfs_of(cost.with_clock_offset(offset_s + _H_OFFSET))(T[None])
-    minus, _ = pdfs_of(cost.with_clock_offset(offset_s - _H_OFFSET))(T[None])
+    p, score6, n = score_table(at.pdfs, PoseChart(T), h=1.0)
+    plus, _ = cost.with_clock_offset(offset_s + _H_OFFSET).pdfs(T[None])
+    minus, _ = cost.with_clock_offset(offset_s - _H_OFFSET).pdfs(T[None])
     mask = p > 0
     d_off = np.where(mask, (plus[0] - minus[0]) / (2 * _H_OFFSET) / np.where(mask, p, 1.0), 0.0)
     score = np.concatenate([score6, d_off[None]])  # (7, nx, ny) d log p
     flat = score.reshape(7, -1)
     info = n * (flat * p.reshape(-1)[None]) @ flat.T
     info = 0.5 * (info + info.T)
-    w, V = np.linalg.eigh(info)
-    if w[0] <= 0 or not np.all(np.isfinite(w)):
-        raise DegenerateConfigurationError(
-            "estimate_clock_offset: the joint information of pose and clock offset is "
-            "singular: these frames do not tell the offset from the extrinsic"
-        )
-    inv = (V / w) @ V.T
-    inv = 0.5 * (inv + inv.T)
+    inv = information_inverse(
+        info, "estimate_clock_offset: the joint information of pose and clock offset is "
+        "singular: these frames do not tell the offset from the extrinsic")
     xb, yb, blocks = at.point_votes(T, block_px)
     tau = max(block_inflation(info, score[:, xb, yb].T, blocks, info_inverse=inv), 1.0)
     sigma0 = float(np.sqrt(inv[6, 6]))

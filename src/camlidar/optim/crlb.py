@@ -23,6 +23,7 @@ __all__ = [
     "block_inflation",
     "crlb_covariance",
     "fisher_information",
+    "information_inverse",
     "score_table",
 ]
 
@@ -100,19 +101,25 @@ def block_inflation(
     return float(np.trace(cov @ J) / S.shape[1])
 
 
+def information_inverse(info: F64, singular: str) -> F64:
+    """(k, k) inverse of a symmetric Fisher information; DegenerateConfigurationError with
+    the message ``singular`` when it is not positive definite."""
+    w, V = np.linalg.eigh(info)
+    if w[0] <= 0 or not np.all(np.isfinite(w)):
+        raise DegenerateConfigurationError(singular)
+    inv = (V / w) @ V.T
+    return np.asarray(0.5 * (inv + inv.T), dtype=np.float64)
+
+
 def crlb_covariance(info: F64, max_sigma: tuple[float, float] = (10.0, 1.0)) -> F64:
     """Inverse of the Fisher information (the CRLB, eq. 14) as a (6, 6) covariance.
 
     Raises DegenerateConfigurationError when the information is singular: some direction is
     not observed at all (sigma above ``max_sigma`` = (metres, radians)).
     """
-    w, V = np.linalg.eigh(info)
-    if w[0] <= 0 or not np.all(np.isfinite(w)):
-        raise DegenerateConfigurationError(
-            "the Fisher information is singular: some pose direction is not observed by these "
-            "scans (add scans with nearby structure and texture)"
-        )
-    cov = (V / w) @ V.T
+    cov = information_inverse(
+        info, "the Fisher information is singular: some pose direction is not observed by "
+        "these scans (add scans with nearby structure and texture)")
     sig = np.sqrt(np.diag(cov))
     if np.any(sig[:3] > max_sigma[0]) or np.any(sig[3:] > max_sigma[1]):
         raise DegenerateConfigurationError(
