@@ -6,6 +6,7 @@ than its stamp says."""
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from camlidar.errors import (
     InputFormatError,
 )
 from camlidar.geometry import se3
-from camlidar.io.calibration_file import load_result
+from camlidar.io.calibration_file import load_result, save_result
 from camlidar.io.dataset import write_dataset
 from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.registry import SimulatedDataset
@@ -93,6 +94,15 @@ def test_the_command_prints_the_offset_of_a_written_dataset(
     assert res.diagnostics["clock_offset_ms"] == pytest.approx(value, abs=0.01)
     err = se3.se3_log(res.primary.T @ se3.inverse(late_camera.truth.primary.T))
     assert np.linalg.norm(err[:3]) < 0.015 and np.degrees(np.linalg.norm(err[3:])) < 0.06
+    # the simulator's truth holds its camera clock, which `camlidar evaluate` compares
+    assert late_camera.truth.diagnostics["clock_offset_ms"] == pytest.approx(30.0)
+    truth = save_result(late_camera.truth, tmp_path / "truth.yaml")
+    assert main(["evaluate", str(out), "--truth", str(truth)]) == 0
+    shown = capsys.readouterr().out
+    assert f"clock offset: {value:+.2f} ms against +30.00 ms (error {value - 30.0:+.2f} ms" in shown
+    assert main(["evaluate", str(out), "--truth", str(truth), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["clock_offset_error_ms"] == pytest.approx(value - 30.0, abs=0.01)
 
 
 def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:

@@ -176,7 +176,8 @@ def _meta(seed: int, scene: str, n_scans: int, cameras: int, lidar: str) -> dict
 
 
 def _dataset(
-    rig: _Rig, frames: list[ScanImageFrame], nominal: F64, meta: dict[str, Any]
+    rig: _Rig, frames: list[ScanImageFrame], nominal: F64, meta: dict[str, Any],
+    clock_offset_s: float | None = None,
 ) -> SimulatedDataset:
     cams, T_cam_rig = rig.cams, rig.T_cam_rig
     obs = ScanImageObservations(
@@ -193,7 +194,9 @@ def _dataset(
             Extrinsic(T_cam_rig[c] @ rig.T_cam0_lidar, cams[c].frame, rig.model.frame)
             for c in range(len(cams))
         ),
-        {},
+        # a moving car's camera clock: its offset from the lidar's (image_delay), what
+        # estimate_clock_offset finds and ``camlidar evaluate`` compares
+        {} if clock_offset_s is None else {"clock_offset_ms": 1000.0 * clock_offset_s},
         {},
     )
     return SimulatedDataset("scan-image", obs, truth, meta)
@@ -297,7 +300,7 @@ def simulate_spinning_lidar(
             meta[key] = float(value)
     if deskewed:
         meta.update(deskewed=True)
-    return _dataset(rig, frames, nominal, meta)
+    return _dataset(rig, frames, nominal, meta, float(image_delay) if moving else None)
 
 
 def _planar_motion(speed: float, yaw_rate: float, dt: float) -> F64:
