@@ -16,7 +16,7 @@ scan moved to the camera trigger instant by OXTS, which also gives the lidar's v
 cameras from the lidar, so the offset is the residual of that trigger model.
 
     python benches/clock_offset.py [--trials 20] [--delay 0.03] [--kitti [--kitti-frames F]
-        [--kitti-cameras 2,3]]
+        [--kitti-cameras 2,3] [--jackknife]]
 """
 
 from __future__ import annotations
@@ -100,7 +100,7 @@ def _simulation(args: argparse.Namespace) -> list[dict[str, Any]]:
     return rows
 
 
-def _kitti(frames: str, cameras: str) -> dict[str, Any] | None:
+def _kitti(frames: str, cameras: str, jackknife: bool) -> dict[str, Any] | None:
     from camlidar.io.kitti import read_kitti_raw
 
     folder = DATA / DRIVE
@@ -109,7 +109,7 @@ def _kitti(frames: str, cameras: str) -> dict[str, Any] | None:
         return None
     obs = read_kitti_raw(folder, {"cameras": cameras, "frames": frames, "deskew": True})
     T_ref = np.asarray(obs.nominal)
-    est, t = _calibrate(obs, estimate_clock_offset=True)
+    est, t = _calibrate(obs, estimate_clock_offset=True, frame_jackknife=jackknife)
     plain, t0 = _calibrate(obs)
     d = est.diagnostics
     out = {"offset_ms": d["clock_offset_ms"], "sigma_ms": d.get("clock_offset_sigma_ms"),
@@ -122,6 +122,13 @@ def _kitti(frames: str, cameras: str) -> dict[str, Any] | None:
           f"{out['offset_ms']:+.2f} +- {out['sigma_ms']} ms (CRLB {out['crlb_sigma_ms']}); "
           f"speeds within {d['motion_spread']['speed_m_s']} m/s, turn rates within "
           f"{d['motion_spread']['turn_rate_deg_s']} deg/s of their mean")
+    if jackknife:
+        jk = d["frame_jackknife"]
+        out["jackknife_sigma_ms"] = jk["clock_offset_sigma_ms"]
+        out["jackknife_offsets_ms"] = jk["clock_offsets_ms"]
+        print(f"  frame jackknife: sigma {jk['clock_offset_sigma_ms']} ms, leave-one-out "
+              f"offsets {min(jk['clock_offsets_ms']):+.2f} to {max(jk['clock_offsets_ms']):+.2f}"
+              f" ms; reported sigma {out['sigma_ms']} ms")
     pw, po = out["pose_with"], out["pose_without"]
     print(f"  against the KITTI reference: {pw[0]:.3f} deg / {pw[1]:.2f} cm with the offset, "
           f"{po[0]:.3f} deg / {po[1]:.2f} cm without; {t:.1f} s / {t0:.1f} s")
@@ -138,6 +145,8 @@ def main() -> int:
     ap.add_argument("--kitti", action="store_true", help="also (b), KITTI drive 0005")
     ap.add_argument("--kitti-frames", default="0:20:2", help="(b): reader option frames")
     ap.add_argument("--kitti-cameras", default="2", help="(b): reader option cameras")
+    ap.add_argument("--jackknife", action="store_true",
+                    help="(b): with frame_jackknife=true (the frames' spread of the offset)")
     ap.add_argument("--out", default="clock_offset.json", help="JSON file name in benches/out")
     args = ap.parse_args()
     print("command: python benches/clock_offset.py " + " ".join(sys.argv[1:]))
@@ -147,7 +156,7 @@ def main() -> int:
         if args.trials > 0:
             report["simulation"] = _simulation(args)
         if args.kitti:
-            report["kitti"] = _kitti(args.kitti_frames, args.kitti_cameras)
+            report["kitti"] = _kitti(args.kitti_frames, args.kitti_cameras, args.jackknife)
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
     out = Path(__file__).resolve().parent / "out" / args.out
     out.parent.mkdir(exist_ok=True)

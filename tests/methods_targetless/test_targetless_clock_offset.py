@@ -113,6 +113,20 @@ def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:
     assert np.all(np.abs(err[:3]) < 0.6) and np.all(np.abs(err[3:]) < 0.03)
 
 
+def test_the_frame_jackknife_adds_the_frames_spread_of_the_offset() -> None:
+    # six stops, from the truth: each leave-one-out run estimates its own offset; their
+    # spread joins the model's sigma (as the pose's jackknife covariance joins the CRLB's).
+    # Measured: 29.81 ms; the six 28.39-30.36 ms, a jackknife of 1.38 ms; sigma 2.65 ms
+    _, diag = _run(_street(0.03, n_scans=6), estimate_clock_offset=True, frame_jackknife=True)
+    jk = diag["frame_jackknife"]
+    offsets = np.array(jk["clock_offsets_ms"])
+    assert offsets.shape == (6,) and np.all(np.abs(offsets - 30.0) < 10.0)
+    spread = np.sqrt(5 / 6 * np.sum((offsets - offsets.mean()) ** 2))
+    assert jk["clock_offset_sigma_ms"] == pytest.approx(spread, abs=2e-3)
+    model = diag["clock_offset_crlb_sigma_ms"]
+    assert diag["clock_offset_sigma_ms"] >= max(spread, model)
+
+
 def test_a_constant_speed_cannot_tell_the_offset_from_the_mount() -> None:
     # every frame at 5 m/s turning alike: the offset is one fixed transform; refused before
     # the search, naming the spreads

@@ -326,6 +326,7 @@ def _frame_jackknife(
     sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
     T_inv = se3.inverse(T)
     xs = []
+    offsets = []  # each subset's clock offset, ms (estimate_clock_offset)
     for i in range(n):
         keep = [j for j in range(n) if j != i]
         try:
@@ -335,11 +336,13 @@ def _frame_jackknife(
             # Same type, but say that it is the jackknife's subset that failed.
             raise type(exc)(f"option frame_jackknife: without frame {i}: {exc}") from exc
         xs.append(se3.se3_log(sub.primary.T @ T_inv))
+        if "clock_offset_ms" in sub.diagnostics:
+            offsets.append(float(sub.diagnostics["clock_offset_ms"]))
     X = np.array(xs)
     d = X - X.mean(axis=0)
     cov = (n - 1) / n * (d.T @ d)
     sig = np.sqrt(np.diag(cov))
-    diag = {
+    diag: dict[str, Any] = {
         "frames": n,
         "sigma_mm": [round(float(v) * 1000, 3) for v in sig[:3]],
         "sigma_deg": [round(float(np.degrees(v)), 4) for v in sig[3:]],
@@ -354,6 +357,11 @@ def _frame_jackknife(
         ],
         "seconds": round(time.perf_counter() - t0, 3),
     }
+    if len(offsets) == n:
+        o = np.array(offsets)
+        diag["clock_offset_sigma_ms"] = round(
+            float(np.sqrt((n - 1) / n * np.sum((o - o.mean()) ** 2))), 3)
+        diag["clock_offsets_ms"] = [round(v, 3) for v in offsets]
     return cov, diag
 
 
@@ -1004,7 +1012,11 @@ def calibrate_scan_image(
         # camera stamp + offset = the lidar clock's time of the image
         diag["clock_offset_ms"] = round(1000.0 * clock.offset_s, 3)
         if np.isfinite(clock_sigma):
-            diag["clock_offset_sigma_ms"] = round(1000.0 * clock_sigma, 3)
+            sigma_ms = 1000.0 * clock_sigma
+            if jk is not None and "clock_offset_sigma_ms" in jk:
+                # as for the pose: the model's variance plus the frames' spread
+                sigma_ms = float(np.hypot(sigma_ms, jk["clock_offset_sigma_ms"]))
+            diag["clock_offset_sigma_ms"] = round(sigma_ms, 3)
             diag["clock_offset_crlb_sigma_ms"] = round(1000.0 * clock_sigma0, 3)
         diag["clock_offset_profile"] = [[round(1000.0 * d, 3), round(v, 6)]
                                         for d, v in sorted(clock.profile)]
