@@ -23,7 +23,7 @@ from camlidar.errors import (
 )
 from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result, save_result
-from camlidar.io.dataset import write_dataset
+from camlidar.io.dataset import load_dataset, write_dataset
 from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
@@ -103,6 +103,17 @@ def test_the_command_prints_the_offset_of_a_written_dataset(
     assert main(["evaluate", str(out), "--truth", str(truth), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["clock_offset_error_ms"] == pytest.approx(value - 30.0, abs=0.01)
+    # overlays and the report's slices draw the points where the offset puts them
+    obs = load_dataset(folder).observations
+    views = obs.laser_views(res)
+    moved = obs.at_clock_offset(res.diagnostics["clock_offset_ms"] / 1000.0)
+    for v, f in zip(views, moved.frames, strict=True):
+        np.testing.assert_array_equal(v.P_sensor, f.points_for_camera(0))
+    shift = np.linalg.norm(views[0].P_sensor - obs.laser_views()[0].P_sensor, axis=1)
+    assert 0.03 < shift.max() < 0.3  # 2-8 m/s times 29 ms, turned with the car
+    html = tmp_path / "r.html"
+    assert main(["report", str(out), str(folder), "--views", "1", "-o", str(html)]) == 0
+    assert f"at the clock offset {value:+.2f} ms" in html.read_text(encoding="utf-8")
 
 
 def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:
@@ -140,6 +151,9 @@ def test_data_without_the_lidar_s_motion_are_refused() -> None:
     assert still.observations.frames[0].lidar_twist_at_image is None
     with pytest.raises(InputFormatError, match="do not carry the lidar's motion"):
         _run(still, estimate_clock_offset=True)
+    # nor can a result's offset be drawn into such data (read without the poses)
+    with pytest.raises(InputFormatError, match="a clock offset needs the lidar's motion"):
+        still.observations.at_clock_offset(0.01)
 
 
 def test_an_offset_beyond_the_bound_is_reported_not_clipped() -> None:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -13,7 +13,16 @@ from camlidar.data.views import LaserView
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 
-__all__ = ["ScanImageFrame", "ScanImageObservations"]
+__all__ = ["ScanImageFrame", "ScanImageObservations", "clock_offset_s"]
+
+
+def clock_offset_s(result: Any) -> float | None:
+    """A calibration result's estimated camera-lidar clock offset in seconds (its
+    diagnostics' ``clock_offset_ms``), or None (no result, or none estimated)."""
+    ms = None if result is None else getattr(result, "diagnostics", {}).get("clock_offset_ms")
+    if isinstance(ms, bool) or not isinstance(ms, (int, float)):
+        return None
+    return float(ms) / 1000.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,9 +202,33 @@ class ScanImageObservations:
             nominal_source=self.nominal_source,
         )
 
-    def laser_views(self) -> list[LaserView]:
+    def at_clock_offset(self, offset_s: float) -> ScanImageObservations:
+        """The same data with every image taken ``offset_s`` seconds later on the lidar's
+        clock than its stamp: each camera's points move on by ``se3_exp(-offset_s *
+        twist)`` (``T_lidar_at_image`` composed with it), as the histogram costs apply an
+        estimated clock offset. Raises InputFormatError when a frame has no twists."""
+        frames = []
+        for fr in self.frames:
+            if fr.lidar_twist_at_image is None:
+                raise InputFormatError(
+                    f"scan-image frame {fr.label!r}: a clock offset needs the lidar's motion "
+                    "at each image (read the data as for the calibration: with "
+                    "--odometry-topic / --world-frame, or KITTI deskew=true)"
+                )
+            before = fr.T_lidar_at_image or tuple(np.eye(4) for _ in fr.images)
+            moved = tuple(se3.se3_exp(-float(offset_s) * xi) @ T
+                          for xi, T in zip(fr.lidar_twist_at_image, before, strict=True))
+            frames.append(replace(fr, T_lidar_at_image=moved))
+        return replace(self, frames=tuple(frames))
+
+    def laser_views(self, result: Any = None) -> list[LaserView]:
         """One view per (frame, camera): the image and the sweep's points in the lidar frame
-        (at that camera's image time, :meth:`ScanImageFrame.points_for_camera`)."""
+        (at that camera's image time, :meth:`ScanImageFrame.points_for_camera`); with a
+        ``result`` that estimated a clock offset (``clock_offset_ms``), at the images' times
+        on the lidar's clock (:meth:`at_clock_offset`)."""
+        offset = clock_offset_s(result)
+        if offset is not None:
+            return self.at_clock_offset(offset).laser_views()
         views = []
         for fr in self.frames:
             for i, (img, cam) in enumerate(zip(fr.images, self.cameras, strict=False)):

@@ -33,12 +33,15 @@ def _batch(T: Any) -> F64:
 
 def _scan_image(obs: Any, config: Mapping[str, Any], result: CalibrationResult) -> Objective:
     from camlidar.costs.scan_image_cost import prepare_pairs, visibility_mask
-    from camlidar.data.scan_image import ScanImageObservations
+    from camlidar.data.scan_image import ScanImageObservations, clock_offset_s
     from camlidar.methods.targetless import make_cost, selected_frames
 
     if not isinstance(obs, ScanImageObservations):
         raise InputFormatError(f"{result.method}: expects scan-image observations")
     obs = selected_frames(obs, config)
+    offset = clock_offset_s(result)
+    if offset is not None:  # the statistic as the method maximised it, at its clock offset
+        obs = obs.at_clock_offset(offset)
     T_hat = result.get(obs.rig_frame, obs.lidar_frame).T
     pairs = prepare_pairs(obs, T_hat, fov_margin_deg=float(config["fov_margin_deg"]),
                           vertical_edges=bool(config["vertical_edges"]))
@@ -52,7 +55,8 @@ def _scan_image(obs: Any, config: Mapping[str, Any], result: CalibrationResult) 
         names.get(result.method, result.method), "higher", obs.rig_frame, obs.lidar_frame,
         lambda T: np.asarray(cost(_batch(T)), dtype=np.float64),
         f"the statistic at the finest blur level ({levels[-1]} px) over "
-        f"{pairs.n_pairs} scan-image pairs",
+        f"{pairs.n_pairs} scan-image pairs"
+        + ("" if offset is None else f", at the clock offset {1000 * offset:+.2f} ms"),
     )
 
 
