@@ -327,16 +327,17 @@ GAP = 1.0  # seconds between the simulated stops in the bag (their sweeps must n
 T_BASE_LIDAR = se3.transform_from_xyz_rpy([0.8, 0.0, 1.7, 0.0, 0.0, 0.02])
 
 
-def drive_motion(d: np.ndarray | float) -> np.ndarray:
+def drive_motion(d: np.ndarray | float, speed: float = SPEED,
+                 yaw_rate: float = YAW_RATE) -> np.ndarray:
     """(M, 4, 4) the lidar's pose ``d`` seconds after the forward instant, in its pose then
-    (the simulator's planar motion: ``SPEED * d`` along that pose's x, turned ``YAW_RATE *
-    d``); its twist at ``d = 0`` is ``(SPEED, 0, 0, 0, 0, YAW_RATE)``."""
+    (the simulator's planar motion: ``speed * d`` along that pose's x, turned ``yaw_rate *
+    d``); its twist at ``d = 0`` is ``(speed, 0, 0, 0, 0, yaw_rate)``."""
     ds = np.atleast_1d(np.asarray(d, dtype=np.float64))
-    c, s = np.cos(YAW_RATE * ds), np.sin(YAW_RATE * ds)
+    c, s = np.cos(yaw_rate * ds), np.sin(yaw_rate * ds)
     T = np.zeros((ds.size, 4, 4))
     T[:, 0, 0], T[:, 0, 1], T[:, 1, 0], T[:, 1, 1] = c, -s, s, c
     T[:, 2, 2] = T[:, 3, 3] = 1.0
-    T[:, 0, 3] = SPEED * ds
+    T[:, 0, 3] = speed * ds
     return T
 
 
@@ -371,14 +372,16 @@ def timed_cloud_msg(m: Msgs, c: PointCloud) -> Any:
 
 def write_moving_bag(base: Path, obs: ScanImageObservations, odometry: bool = True,
                      times: bool = True, odom_span: float = 0.07, as_tf: bool = False,
-                     image_shift: float = 0.0) -> Path:
+                     image_shift: float = 0.0, speeds: Any = None,
+                     yaw_rate: float = YAW_RATE) -> Path:
     """Every camera's images, the sweeps, base -> lidar and base -> each camera (the
     nominal and the rig) on /tf_static, and the
     base's odometry at 100 Hz ``odom_span`` s either side of each forward instant (the sweep
     spans 0.05 s either side), or the same poses as ``/tf`` odom -> base_link.
 
     ``image_shift``: the images stamped that much later than they were taken (a camera
-    clock ahead of the lidar's), the sweeps and poses as they are."""
+    clock ahead of the lidar's), the sweeps and poses as they are. ``speeds``: each stop's
+    speed (default ``SPEED`` at every one) and ``yaw_rate`` the turn, as simulated."""
     m = Msgs("sqlite3")
     T_base_cam0 = T_BASE_LIDAR @ se3.inverse(obs.nominal)
     tf = [m.transform_stamped(_hdr(m, 0.0, "base_link"), obs.lidar_frame, T_BASE_LIDAR)]
@@ -399,7 +402,8 @@ def write_moving_bag(base: Path, obs: ScanImageObservations, odometry: bool = Tr
             # each stop somewhere else in the world; only the motion through a sweep matters
             T_world_fwd = se3.transform_from_xyz_rpy([50.0 * k, 3.0 * k, 0.0, 0, 0, 0.4 * k])
             d = np.arange(-odom_span, odom_span + 1e-9, 0.01)
-            for x, T in zip(d, drive_motion(d), strict=True):
+            v = SPEED if speeds is None else float(speeds[k])
+            for x, T in zip(d, drive_motion(d, v, yaw_rate), strict=True):
                 T_world_base = T_world_fwd @ T @ se3.inverse(T_BASE_LIDAR)
                 hdr = _hdr(m, img.stamp + x, "odom")
                 recs.append(

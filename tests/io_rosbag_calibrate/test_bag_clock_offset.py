@@ -1,9 +1,11 @@
 """A 3D-lidar bag with odometry: the lidar's velocity at each image
-(``ScanImageFrame.lidar_twist_at_image``) and the reader option ``clock_offset`` (camera
-stamps + offset = the lidar clock's time of the images).
+(``ScanImageFrame.lidar_twist_at_image``), the reader option ``clock_offset`` (camera
+stamps + offset = the lidar clock's time of the images), and ``estimate_clock_offset`` from
+the command on a bag whose camera clock runs behind.
 
 The drive of test_bag_deskew.py (4 m/s, turning left at 0.19 rad/s through every sweep), a
-rig of two cameras, camera 1 firing 30 ms after camera 0; only read, never calibrated.
+rig of two cameras, camera 1 firing 30 ms after camera 0, only read; and a drive at 2-8
+m/s, calibrated.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from camlidar.cli.main import main
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
+from camlidar.io.calibration_file import load_result
 from camlidar.io.rosbag_dataset import read_bag_observations
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
@@ -182,3 +185,29 @@ def test_estimating_an_offset_from_a_drive_at_one_speed_is_refused(
     assert code == 1 and not out.exists()
     assert err.startswith("camlidar calibrate: error: estimate_clock_offset: the lidar moves "
                           "alike at every image") and "\n" not in err
+
+
+def test_a_camera_clock_behind_is_found_from_a_bag(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # The whole path: a drive at 2-8 m/s (each stop its own speed), the sweeps in firing
+    # order with Velodyne's time field, the base's odometry, every image taken 30 ms after
+    # its stamp; the command deskews each sweep to its image's stamp, takes the lidar's
+    # velocity from the odometry and finds the offset with the pose. Measured: 29.15 +- 1.87
+    # ms, the pose within (0.44, -0.13, -0.46) cm / 0.023 deg; without the option the pose
+    # is 14.4 cm off along the optical axis.
+    ds = simulate_spinning_lidar(0, scene="street", n_scans=10, width=414, height=125,
+                                 speed=5.0, speed_spread=3.0, image_delay=0.03, yaw_rate=0.0)
+    speeds = [f.lidar_twist_at_image[0][0] for f in ds.observations.frames]
+    bag = write_moving_bag(tmp_path / "run", spaced_stops(ds.observations), speeds=speeds,
+                           yaw_rate=0.0)
+    out = tmp_path / "r.yaml"
+    assert main(["calibrate", "mi", str(bag), "estimate_clock_offset=true",
+                 "--camera-topic", cam_topics(0)[0], "--lidar-topic", CLOUD,
+                 "--odometry-topic", ODOM, "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "deskew: 10 sweeps deskewed to their images' times with odometry '/odom'" in printed
+    res = load_result(out)
+    offset, sigma = res.diagnostics["clock_offset_ms"], res.diagnostics["clock_offset_sigma_ms"]
+    assert abs(offset - 30.0) < max(3.0 * sigma, 1.0) and sigma < 6.0
+    err = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
+    assert np.linalg.norm(err[:3]) < 0.015 and np.degrees(np.linalg.norm(err[3:])) < 0.06
