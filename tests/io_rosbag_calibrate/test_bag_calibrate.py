@@ -30,6 +30,7 @@ from bag_calibrate_support import (
 from camlidar.cli.main import main
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
+from camlidar.io import rosbag_dataset
 from camlidar.io.calibration_file import load_result
 from camlidar.io.rosbag_dataset import read_bag_observations
 from camlidar.methods.registry import get_method, resolve_config
@@ -109,7 +110,8 @@ def test_motion_lrf_bag_matches_direct(tmp_path: Path, motion: Any, storage: str
     assert _err(got.T, T_true) <= _err(want.T, T_true) + 1e-9
 
 
-def test_reader_builds_kind_from_options(tmp_path: Path, motion: Any) -> None:
+def test_reader_builds_kind_from_options(tmp_path: Path, motion: Any,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
     bag = write_motion_lrf_bag(tmp_path / "run", "sqlite3", motion.observations)
     obs = read_bag_observations(bag, {"kind": "motion-lrf", "camera_topic": CAM,
                                       "odometry_topic": ODOM})
@@ -124,6 +126,18 @@ def test_reader_builds_kind_from_options(tmp_path: Path, motion: Any) -> None:
     assert np.array_equal(part.odometry.stamps, obs.odometry.stamps)
     with pytest.raises(InputFormatError, match="kind=KIND"):
         read_bag_observations(bag, {"camera_topic": CAM})
+    # A recording whose images would not fit decoded is refused before decoding them, with
+    # the way out (here the budget lowered to 6 of this bag's images' bytes: 5 fit)
+    one = obs.images[0].pixels.nbytes
+    with monkeypatch.context() as mp:
+        mp.setattr(rosbag_dataset, "MAX_DECODED_IMAGE_BYTES", 5 * one)
+        with pytest.raises(InputFormatError, match=r"6 images of \d+x\d+ on '/cam0/image_raw'"
+                           r" would take .* MiB decoded .*time_range=a:b"):
+            read_bag_observations(bag, {"kind": "motion-lrf", "camera_topic": CAM,
+                                        "odometry_topic": ODOM})
+        fits = read_bag_observations(bag, {"kind": "motion-lrf", "camera_topic": CAM,
+                                           "odometry_topic": ODOM, "time_range": "0.5:1.2"})
+        assert len(fits.images) == 2
     with pytest.raises(InputFormatError, match="--lidar-topic"):
         read_bag_observations(bag, {"kind": "scan-image", "camera_topic": CAM})
 

@@ -19,7 +19,9 @@ from bag_calibrate_support import (
 )
 
 from camlidar.cli.main import main
+from camlidar.errors import InputFormatError
 from camlidar.eval.errors import compare_results
+from camlidar.io import rosbag_dataset
 from camlidar.io.calibration_file import load_result
 from camlidar.io.rosbag_dataset import read_bag_observations
 from camlidar.methods.registry import get_method, resolve_config
@@ -115,6 +117,23 @@ def test_pushbroom_drive_from_a_bag(tmp_path: Path, drive: Any, capsys: Any) -> 
         np.testing.assert_array_equal(g.T, w.T)
     # Started 3 cm / 0.9 deg off: the calibration from the bag improves on that.
     assert max(e.translation_m for e in compare_results(got, drive.truth)) < 0.03
+
+
+def test_a_pushbroom_drive_too_long_to_decode_is_refused(tmp_path: Path, drive: Any,
+                                                        monkeypatch: Any) -> None:
+    # every camera's images count: the budget just under this bag's two topics' images
+    obs0 = drive.observations
+    bag = write_pushbroom_bag(tmp_path / "run", "sqlite3", obs0)
+    d0 = obs0.drives[0]
+    total = sum(img.pixels.nbytes for shot in d0.images for img in shot)
+    monkeypatch.setattr(rosbag_dataset, "MAX_DECODED_IMAGE_BYTES", total - 1)
+    opts = {"kind": "pushbroom-rig", "camera_topic": RIG_TOPICS, "lidar_topic": SCAN,
+            "odometry_topic": ODOM}
+    with pytest.raises(InputFormatError, match=rf"{len(d0.images[0])} images of .*, "
+                                               rf"{len(d0.images[1])} images of .* MiB decoded"):
+        read_bag_observations(bag, opts)
+    monkeypatch.setattr(rosbag_dataset, "MAX_DECODED_IMAGE_BYTES", total)
+    assert len(read_bag_observations(bag, opts).drives[0].images[1]) == len(d0.images[1])
 
 
 def test_pushbroom_poses_from_tf(tmp_path: Path, drive: Any) -> None:

@@ -47,7 +47,9 @@ method's kind). Options (all strings unless noted):
 ``time_range``
     ``"a:b"`` seconds from the bag's first message (either end may be left out): only the
     images, sweeps and scans recorded then are read (poses are read whole). For every kind;
-    a long recording's part, e.g. for the motion methods, which use consecutive frames.
+    a long recording's part, e.g. for the motion methods, which use consecutive frames
+    (motion-lrf and pushbroom-rig decode every image read, and refuse a read that would take
+    more than :data:`MAX_DECODED_IMAGE_BYTES`).
 ``clock_offset``
     scan-image: seconds (float, default 0, at most 1 s either way) that the camera stamps
     are behind the lidar's clock: an image stamped ``s`` was taken at lidar time ``s +
@@ -112,6 +114,9 @@ BAG_KINDS = ("scan-image", "motion-lrf", "lrf-target", "board-scan", "pushbroom-
 _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometry_topic",
             "sync_tolerance", "target", "stamp", "world_frame", "base_frame", "trajectory",
             "trajectory_times", "frames", "max_frames", "time_range", "clock_offset"}
+# Decoded images a motion-lrf or pushbroom-rig read may hold (those methods use every
+# consecutive frame): a 10-minute 30 Hz 720p recording is 50 GB.
+MAX_DECODED_IMAGE_BYTES = 8 * 2**30
 # The largest clock_offset accepted: a larger one is a wrong clock or wrong units (ms given
 # for s), not a camera's latency.
 MAX_CLOCK_OFFSET_S = 1.0
@@ -197,6 +202,30 @@ def _cameras(path: Path, options: Mapping[str, Any], kind: str,
     if len(set(frames)) != len(frames):
         raise InputFormatError(f"ROS bag: the camera topics share a frame: {frames}")
     return out
+
+
+def _all_images(path: Path, topics: list[tuple[str, Any]], rd: _Read) -> list[list[Image]]:
+    """Every image of each camera topic (the motion and push-broom methods use consecutive
+    frames), after checking that decoding them fits in :data:`MAX_DECODED_IMAGE_BYTES`:
+    a long recording would otherwise exhaust the memory before any message says why."""
+    total, counts = 0, []
+    for topic, camera in topics:
+        stamps = _image_stamps(path, topic, camera, rd)
+        first = _images(path, topic, camera, rd, keep={0}) if stamps else []
+        size = first[0].pixels.nbytes if first else 0
+        counts.append(f"{len(stamps)} images of {camera.width}x{camera.height} on {topic!r}")
+        total += len(stamps) * size
+    if total > MAX_DECODED_IMAGE_BYTES:
+        raise InputFormatError(
+            f"{path}: {', '.join(counts)} would take {_size(total)} decoded (more than "
+            f"{_size(MAX_DECODED_IMAGE_BYTES)}); read a part of the recording with "
+            "--data-option time_range=a:b (seconds from the bag's start)"
+        )
+    return [_images(path, topic, camera, rd) for topic, camera in topics]
+
+
+def _size(n_bytes: int) -> str:
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.1f} MiB"
 
 
 def _images(path: Path, topic: str, camera: Any, rd: _Read,
@@ -439,7 +468,7 @@ def _motion_lrf(path: Path, options: Mapping[str, Any], rd: _Read) -> MotionLrfO
     odo_topic = _text(options, "odometry_topic", False, kind)
     world = _text(options, "world_frame", False, kind)
     lidar_topic = _text(options, "lidar_topic", odo_topic is None and world is None, kind)
-    images = _images(path, cam_topic, camera, rd)
+    (images,) = _all_images(path, [(cam_topic, camera)], rd)
     scans: list[Any] = []
     report = None
     lrf_frame = None
@@ -519,7 +548,7 @@ def _pushbroom(path: Path, options: Mapping[str, Any], rd: _Read) -> PushbroomOb
         T_cam_rig={c.frame: T for (_, c), T in zip(cams, T_cam_base, strict=True)},
         rig_frame=traj.body,
     )
-    images = tuple(tuple(_images(path, topic, cam, rd)) for topic, cam in cams)
+    images = tuple(tuple(shot) for shot in _all_images(path, cams, rd))
     drive = PushbroomDrive(traj, images, tuple(scans))
     # A mounting of the LRF on /tf_static (via the base or directly) is the starting guess.
     nominal = _static(path, cams[0][1].frame, lrf_frame)
