@@ -25,6 +25,7 @@ from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result, save_result
 from camlidar.io.dataset import load_dataset, write_dataset
 from camlidar.methods.registry import get_method, resolve_config
+from camlidar.methods.targetless import calibrate_scan_image
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
@@ -176,6 +177,12 @@ def test_bad_options(options: dict[str, Any], match: str) -> None:
 def test_edge_has_no_clock_offset_option() -> None:
     with pytest.raises(InputFormatError, match="estimate_clock_offset"):
         resolve_config(get_method("edge"), {"estimate_clock_offset": True})
+    # nor through the pipeline's own entry point
+    ds = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63,
+                                 speed=3.0, speed_spread=1.0, deskewed=True)
+    cfg = {**resolve_config(get_method("edge"), {}), "estimate_clock_offset": True}
+    with pytest.raises(InputFormatError, match="for mi, chi2 and nid"):
+        calibrate_scan_image(ds.observations, "edge", cfg, None, "edge")
 
 
 def test_the_offset_moves_each_pair_along_its_own_twist() -> None:

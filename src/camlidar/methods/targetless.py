@@ -616,6 +616,9 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option estimate_clock_offset: expected true or false, got {estimate_clock!r}"
         )
+    if estimate_clock and statistic == "edge":
+        raise InputFormatError("option estimate_clock_offset: for mi, chi2 and nid (the "
+                               "histogram statistics' profile and information)")
     clock_bound = config.get("clock_offset_bound_s", 0.05)
     if (isinstance(clock_bound, bool) or not isinstance(clock_bound, (int, float))
             or not 0.0 < float(clock_bound) <= 1.0):
