@@ -114,7 +114,9 @@ def test_the_command_prints_the_offset_of_a_written_dataset(
     assert 0.03 < shift.max() < 0.3  # 2-8 m/s times 29 ms, turned with the car
     html = tmp_path / "r.html"
     assert main(["report", str(out), str(folder), "--views", "1", "-o", str(html)]) == 0
-    assert f"at the clock offset {value:+.2f} ms" in html.read_text(encoding="utf-8")
+    page = html.read_text(encoding="utf-8")
+    assert f"at the clock offset {value:+.2f} ms" in page
+    assert "<h2>Clock offset</h2>" in page and "aria-label='statistic vs clock offset'" in page
 
 
 def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:

@@ -242,6 +242,27 @@ def _svg_slice(offsets: NDArray[np.float64], values: NDArray[np.float64], unit_s
     return "".join(parts)
 
 
+def _clock_section(result: CalibrationResult) -> str:
+    """The estimated camera-lidar clock offset and the statistic's profile over it, or ""."""
+    d = result.diagnostics
+    profile = d.get("clock_offset_profile")
+    offset = d.get("clock_offset_ms")
+    if not isinstance(offset, (int, float)) or not isinstance(profile, list) or not profile:
+        return ""
+    prof = np.array(sorted((float(a), float(b)) for a, b in profile))
+    sigma = d.get("clock_offset_sigma_ms")
+    pm = f" &plusmn; {sigma:.2f}" if isinstance(sigma, (int, float)) else ""
+    chart = _svg_slice(prof[:, 0] - float(offset), prof[:, 1], 1.0, "ms from the estimate",
+                       "statistic vs clock offset", 0.0)
+    return (
+        "<h2>Clock offset</h2>"
+        f"<p>{float(offset):+.2f}{pm} ms: an image stamped s by the camera was taken at lidar "
+        "time s + offset (option estimate_clock_offset). The chart is the statistic, "
+        "maximised over the pose, at each offset tried; the dashed line is the estimate.</p>"
+        "<div class='slices'>" + chart + "</div>"
+    )
+
+
 def _slices_section(slices: CostSlices | None, note: str) -> str:
     if slices is None:
         return f"<h2>Cost-function slices</h2><p class='note'>{_esc(note or 'not computed')}</p>"
@@ -308,6 +329,7 @@ def render_report(
     if truth is not None:
         body.append(_truth_section(result, truth))
     body.append(_overlay_section(views, result, initial))
+    body.append(_clock_section(result))
     body.append(_slices_section(slices, slices_note))
     body.append(_kv_table("Diagnostics", dict(result.diagnostics)))
     body.append(_kv_table("Configuration", dict(result.config)))
