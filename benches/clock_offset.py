@@ -2,7 +2,8 @@
 of the estimate in simulation, and what it says on real KITTI frames.
 
 (a) Simulation, one street a trial (seeds 0, 1, ...): the car at ``--speed`` +-
-``--speed-spread`` m/s (uniform per stop), sweeps as exact snapshots (``deskewed``), the
+``--speed-spread`` m/s and ``--yaw-rate`` +- ``--yaw-rate-spread`` rad/s (uniform per
+stop), sweeps as exact snapshots (``deskewed``), the
 camera clock ``--delay`` seconds behind the lidar's (``image_delay``: every image taken that
 much later than stamped), the scenario's noise, ``--scans`` stops at 414 x 125. ``mi`` with
 its defaults from the data's nominal (5 cm / 2 deg off), once without and once with the
@@ -58,12 +59,14 @@ def _calibrate(obs: Any, **options: Any) -> tuple[Any, float]:
 def _simulation(args: argparse.Namespace) -> list[dict[str, Any]]:
     rows = []
     print(f"(a) simulation: delay {1000 * args.delay:+.1f} ms, speed {args.speed} +- "
-          f"{args.speed_spread} m/s, {args.scans} stops")
+          f"{args.speed_spread} m/s, turn rate {args.yaw_rate} +- {args.yaw_rate_spread} "
+          f"rad/s, {args.scans} stops")
     print("  seed | offset ms +- sigma (z) | pose deg / cm with | without | s with / without")
     for seed in range(args.trials):
         ds = simulate_spinning_lidar(seed, scene="street", n_scans=args.scans, width=414,
                                      height=125, speed=args.speed,
-                                     speed_spread=args.speed_spread, deskewed=True,
+                                     speed_spread=args.speed_spread, yaw_rate=args.yaw_rate,
+                                     yaw_rate_spread=args.yaw_rate_spread, deskewed=True,
                                      image_delay=args.delay)
         T_true = ds.truth.primary.T
         plain, t_plain = _calibrate(ds.observations)
@@ -142,6 +145,8 @@ def main() -> int:
     ap.add_argument("--delay", type=float, default=0.03, help="camera clock behind, s")
     ap.add_argument("--speed", type=float, default=5.0, help="m/s")
     ap.add_argument("--speed-spread", type=float, default=3.0, help="m/s")
+    ap.add_argument("--yaw-rate", type=float, default=0.0, help="rad/s")
+    ap.add_argument("--yaw-rate-spread", type=float, default=0.0, help="rad/s")
     ap.add_argument("--kitti", action="store_true", help="also (b), KITTI drive 0005")
     ap.add_argument("--kitti-frames", default="0:20:2", help="(b): reader option frames")
     ap.add_argument("--kitti-cameras", default="2", help="(b): reader option cameras")

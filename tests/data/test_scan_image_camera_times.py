@@ -113,5 +113,11 @@ def test_the_simulated_camera_clock_and_snapshot_sweeps() -> None:
     assert late.meta["image_delay"] == 0.05 and late.meta["deskewed"] is True
     with pytest.raises(InputFormatError, match="need a moving car"):
         simulate_spinning_lidar(0, n_scans=1, image_delay=0.03)
-    with pytest.raises(InputFormatError, match="speed_spread: expected >= 0"):
+    with pytest.raises(InputFormatError, match="speed_spread, yaw_rate_spread: expected >= 0"):
         simulate_spinning_lidar(0, n_scans=1, speed=1.0, speed_spread=-1.0)
+    # each stop's own turn rate, in the twist
+    turning = simulate_spinning_lidar(4, scene="garage", n_scans=3, width=160, height=60,
+                                      speed=5.0, yaw_rate_spread=0.2, deskewed=True)
+    rates = [f.lidar_twist_at_image[0][5] for f in turning.observations.frames]
+    assert all(abs(w) <= 0.2 for w in rates) and len(set(rates)) == 3
+    assert turning.meta["yaw_rate_spread"] == 0.2

@@ -21,7 +21,8 @@ its image that much later, from where the moving car is then (cameras on separat
 
 A moving car's frames carry the lidar's velocity (``ScanImageFrame.lidar_twist_at_image``).
 With ``deskewed`` its sweeps are snapshots from the stops' poses, as after exact deskewing.
-``speed_spread`` draws each stop's speed uniformly within ``speed +- speed_spread``.
+``speed_spread`` draws each stop's speed uniformly within ``speed +- speed_spread``, and
+``yaw_rate_spread`` its turn rate within ``yaw_rate +- yaw_rate_spread``.
 ``image_delay`` (seconds) takes every image that long after the instant its sweep's points
 refer to, from ``T_world_lidar @ se3_exp(image_delay * twist)``, while the images keep that
 instant's stamp: a camera clock ``image_delay`` behind the lidar's, which method option
@@ -224,24 +225,28 @@ def simulate_spinning_lidar(
     speed_spread: float = 0.0,
     image_delay: float = 0.0,
     deskewed: bool = False,
+    yaw_rate_spread: float = 0.0,
 ) -> SimulatedDataset:
     """Simulate ``n_scans`` scan–image pairs; see the module docstring (``speed`` m/s along
     the lidar's x and ``yaw_rate`` rad/s, left positive: the car's motion through each
     sweep; ``camera_delay`` s: camera 1's image after camera 0's; ``speed_spread`` m/s,
-    ``image_delay`` s, ``deskewed``: the stops' speeds, the camera clock, snapshot sweeps)."""
+    ``yaw_rate_spread`` rad/s, ``image_delay`` s, ``deskewed``: the stops' speeds and turn
+    rates, the camera clock, snapshot sweeps)."""
     _check_options(scene, n_scans, cameras)
-    motion = (speed, yaw_rate, camera_delay, speed_spread, image_delay)
+    motion = (speed, yaw_rate, camera_delay, speed_spread, image_delay, yaw_rate_spread)
     if not all(np.isfinite(v) for v in motion):
-        raise InputFormatError("speed, yaw_rate, camera_delay, speed_spread, image_delay: "
-                               f"expected finite, got {', '.join(str(v) for v in motion)}")
+        raise InputFormatError("speed, yaw_rate, camera_delay, speed_spread, image_delay, "
+                               "yaw_rate_spread: expected finite, got "
+                               f"{', '.join(str(v) for v in motion)}")
     if camera_delay != 0.0 and cameras < 2:
         raise InputFormatError("camera_delay: delays camera 1 of a rig; needs cameras=2")
-    moving = speed != 0.0 or yaw_rate != 0.0 or speed_spread != 0.0
+    moving = speed != 0.0 or yaw_rate != 0.0 or speed_spread != 0.0 or yaw_rate_spread != 0.0
     if not moving and (image_delay != 0.0 or deskewed):
         raise InputFormatError("image_delay and deskewed need a moving car (speed, yaw_rate "
-                               "or speed_spread)")
-    if speed_spread < 0.0:
-        raise InputFormatError(f"speed_spread: expected >= 0, got {speed_spread}")
+                               "or their spreads)")
+    if speed_spread < 0.0 or yaw_rate_spread < 0.0:
+        raise InputFormatError(f"speed_spread, yaw_rate_spread: expected >= 0, got "
+                               f"{speed_spread}, {yaw_rate_spread}")
     rng = np.random.default_rng(seed)
     rig = _rig(rng, scene, n_scans, cameras, lidar, width, height, hfov_deg, baseline,
                reflectivity_noise, response)
@@ -252,9 +257,11 @@ def simulate_spinning_lidar(
         # this stop's speed; drawn only with a spread, so other streams stay as they were
         v = float(speed) + (float(rng.uniform(-speed_spread, speed_spread))
                             if speed_spread > 0.0 else 0.0)
-        twist = np.array([v, 0.0, 0.0, 0.0, 0.0, float(yaw_rate)])
+        w = float(yaw_rate) + (float(rng.uniform(-yaw_rate_spread, yaw_rate_spread))
+                               if yaw_rate_spread > 0.0 else 0.0)
+        twist = np.array([v, 0.0, 0.0, 0.0, 0.0, w])
         if moving and not deskewed:
-            cloud = _moving_sweep(rig, T_world_lidar, v, float(yaw_rate), rng, stamp)
+            cloud = _moving_sweep(rig, T_world_lidar, v, w, rng, stamp)
             stamp += 0.5 * rig.model.revolution_s  # the images: when the lidar faces forward
         else:
             cloud = rig.model.scan(rig.world, T_world_lidar, rng, stamp=stamp)
@@ -267,7 +274,7 @@ def simulate_spinning_lidar(
             T_world_lidar_c = T_world_lidar if image_delay == 0.0 else (
                 T_world_lidar @ se3.se3_exp(float(image_delay) * twist))
             if delay != 0.0:
-                T_world_lidar_c = T_world_lidar_c @ _planar_motion(v, yaw_rate, delay)
+                T_world_lidar_c = T_world_lidar_c @ _planar_motion(v, w, delay)
             T_world_cam = rig.T_world_cam(T_world_lidar_c, c)
             img, _ = render(
                 rig.world,
@@ -283,10 +290,9 @@ def simulate_spinning_lidar(
             images.append(img)
         # the lidar's velocity at each camera's image: camera 1's camera_delay of planar
         # motion (straight along the x of then, turned) turns it by yaw_rate * delay
-        turns = [float(yaw_rate) * (float(camera_delay) if c > 0 else 0.0)
-                 for c in range(len(rig.cams))]
-        twists = tuple(np.array([v * np.cos(a), -v * np.sin(a), 0.0, 0.0, 0.0,
-                                 float(yaw_rate)]) for a in turns) if moving else None
+        turns = [w * (float(camera_delay) if c > 0 else 0.0) for c in range(len(rig.cams))]
+        twists = tuple(np.array([v * np.cos(a), -v * np.sin(a), 0.0, 0.0, 0.0, w])
+                       for a in turns) if moving else None
         frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}",
                                      lidar_twist_at_image=twists))
     nominal = _nominal(rng, rig.T_cam0_lidar, init_error_cm, init_error_deg)
@@ -295,7 +301,8 @@ def simulate_spinning_lidar(
         meta.update(speed=float(speed), yaw_rate=float(yaw_rate))
     if camera_delay != 0.0:
         meta.update(camera_delay=float(camera_delay))
-    for key, value in (("speed_spread", speed_spread), ("image_delay", image_delay)):
+    for key, value in (("speed_spread", speed_spread), ("yaw_rate_spread", yaw_rate_spread),
+                       ("image_delay", image_delay)):
         if value != 0.0:
             meta[key] = float(value)
     if deskewed:
@@ -487,6 +494,8 @@ register_scenario(
                    "camera 0's, from the moving car (cameras=2)"),
             Option("speed_spread", float, 0.0, "each stop's speed uniform in speed +- this, "
                    "m/s (a clock offset is observed where speeds differ)"),
+            Option("yaw_rate_spread", float, 0.0, "each stop's turn rate uniform in "
+                   "yaw_rate +- this, rad/s"),
             Option("image_delay", float, 0.0, "every image this many seconds after its "
                    "sweep's instant, stamped at that instant (a camera clock behind)"),
             Option("deskewed", bool, False, "a moving car's sweeps as snapshots (exactly "
