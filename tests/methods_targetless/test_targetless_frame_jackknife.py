@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from camlidar.costs.scan_image_cost import PrepCache
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
@@ -83,3 +84,24 @@ def test_jackknife_needs_two_frames_and_a_bool(garage6) -> None:  # type: ignore
         calibrate_scan_image(obs.subset(frames=[0]), "mi", cfg, None, "mi")
     with pytest.raises(InputFormatError, match="frame_jackknife"):
         calibrate_scan_image(obs, "mi", {**cfg, "frame_jackknife": "yes"}, None, "mi")
+
+
+@pytest.mark.parametrize("statistic", ["mi", "edge"])
+def test_subsets_reuse_the_frames_preparation_bit_for_bit(garage6, statistic) -> None:  # type: ignore[no-untyped-def]
+    # The jackknife prepares each frame once (PrepCache): a subset run through a cache that
+    # the full run filled gives the same bits as one that prepares everything afresh.
+    obs = garage6.observations
+    m = get_method(statistic)
+    cfg = resolve_config(m, {"covariance": False})
+    cache = PrepCache()
+    calibrate_scan_image(obs, statistic, cfg, None, statistic, prep_cache=cache)
+    filled = len(cache)
+    keep = [0, 2, 3, 5]
+    warm = calibrate_scan_image(obs.subset(frames=keep), statistic, cfg, None, statistic,
+                                prep_cache=cache)
+    cold = calibrate_scan_image(obs.subset(frames=keep), statistic, cfg, None, statistic)
+    assert len(cache) == filled  # every frame and image came from the cache
+    assert np.array_equal(warm.primary.T, cold.primary.T)
+    strip = ("seconds",)
+    assert ({k: v for k, v in warm.diagnostics.items() if k not in strip}
+            == {k: v for k, v in cold.diagnostics.items() if k not in strip})

@@ -17,8 +17,10 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import TypeVar
+from functools import partial
+from typing import Any, TypeVar, cast
 
 import cv2
 import numpy as np
@@ -54,6 +56,7 @@ from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 __all__ = [
     "EdgeCost",
     "HistogramCost",
+    "PrepCache",
     "PreparedPairs",
     "angular_edge_weights",
     "local_contrast",
@@ -66,6 +69,7 @@ __all__ = [
 F64 = NDArray[np.float64]
 F32 = NDArray[np.float32]
 _Pixel = TypeVar("_Pixel", np.float32, np.uint16)
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True, eq=False)
@@ -375,12 +379,104 @@ def _near_view(
     return np.asarray((z > 0.2) & (xn > lo_x) & (xn < hi_x) & (yn > lo_y) & (yn < hi_y))
 
 
+class PrepCache:
+    """Per-frame and per-image preparation kept across calls on subsets of the same frames
+    (the frame jackknife runs the method once per left-out frame): keyed by the identity of
+    the objects it came from (a subset shares its frames' clouds and images) and the
+    parameters, each entry holding those objects so that their ids stay theirs. Results are
+    the same bits as without it: every entry depends only on its own objects."""
+
+    def __init__(self) -> None:
+        self._entries: dict[tuple[Any, ...], tuple[tuple[object, ...], Any]] = {}
+
+    def __len__(self) -> int:
+        """Entries held."""
+        return len(self._entries)
+
+    def get(self, kind: str, objs: tuple[object, ...], params: tuple[Any, ...],
+            compute: Callable[[], _T]) -> _T:
+        """``compute()`` the first time ``kind`` of ``objs`` with ``params`` is asked for."""
+        key = (kind, tuple(id(o) for o in objs), params)
+        hit = self._entries.get(key)
+        if hit is None:
+            hit = (objs, compute())
+            self._entries[key] = hit
+        return cast(_T, hit[1])
+
+
+def cached(cache: PrepCache | None, kind: str, objs: tuple[object, ...],
+           params: tuple[Any, ...], compute: Callable[[], _T]) -> _T:
+    """``compute()`` through ``cache`` when one is given."""
+    return compute() if cache is None else cache.get(kind, objs, params, compute)
+
+
+@dataclass(frozen=True, eq=False)
+class _FramePairs:
+    """One frame's pairs (one per camera), as :func:`prepare_pairs` lays them out."""
+
+    P: list[F32]
+    intensity: list[F64]
+    weight: list[F32]
+    kept: list[NDArray[np.int64]]  # each pair's points, indices into the cloud as stored
+    intr: list[list[float]]
+    grey: list[F32]
+    n_points: int
+    without_lines: bool
+
+
+def _frame_pairs(fr: Any, cameras: tuple[Any, ...], T_cam_rig: tuple[F64, ...], T_ref: F64,
+                 tan_m: float, min_range: float, vertical_edges: bool) -> _FramePairs:
+    xyz = fr.cloud.xyz
+    inten = fr.cloud.intensity
+    # A cloud without laser lines is put in scan-like order first: the result then does
+    # not depend on how its points were stored, and the kernels keep their cache hits.
+    # Its edge weights need no lines, so only the points near a camera get them.
+    layout = contrast_grid(xyz, fr.cloud.ring).kind
+    perm = angular_order(xyz) if layout == ANGULAR_GRID else None
+    if perm is not None:
+        xyz = xyz[perm]
+        inten = None if inten is None else inten[perm]
+    rng = np.linalg.norm(xyz, axis=1)
+    views = [_pinhole_image(cam, img.grey())
+             for cam, img in zip(cameras, fr.images, strict=False)]
+    # Each camera's points in the lidar frame at its own image time (rig cameras on
+    # separate clocks); the edge weights, a property of the sweep, stay the cloud's.
+    xyz_cam = ([xyz] * len(cameras) if fr.T_lidar_at_image is None else
+               [se3.transform_points(T, xyz) for T in fr.T_lidar_at_image])
+    keeps = [
+        _near_view(K, cam.width, cam.height, T_cam_rig[c] @ T_ref, xyz_cam[c], tan_m)
+        & (rng > min_range)
+        for c, (cam, (_, K)) in enumerate(zip(cameras, views, strict=False))
+    ]
+    if perm is None:
+        line = (np.asarray(fr.cloud.ring, dtype=np.int64) if layout == RING_LINES
+                else sweep_lines(xyz))
+        wts = _line_edge_weights(xyz, line, vertical=vertical_edges)
+    else:
+        near = np.logical_or.reduce(keeps)
+        wts = np.zeros(xyz.shape[0], dtype=np.float32)
+        wts[near] = angular_edge_weights(xyz[near], vertical=vertical_edges)
+    out = _FramePairs([], [], [], [], [], [], int(xyz.shape[0]), perm is not None)
+    for c, (grey, K) in enumerate(views):
+        keep = keeps[c]
+        out.P.append(xyz_cam[c][keep].astype(np.float32))
+        out.intensity.append(inten[keep] if inten is not None
+                             else np.full(int(keep.sum()), np.nan))
+        out.weight.append(wts[keep])
+        kept = np.flatnonzero(keep)
+        out.kept.append(kept if perm is None else perm[kept])
+        out.intr.append([K[0, 0], K[1, 1], K[0, 2], K[1, 2]])
+        out.grey.append(grey)
+    return out
+
+
 def prepare_pairs(
     obs: ScanImageObservations,
     T_rig_lidar_ref: F64,
     fov_margin_deg: float = 15.0,
     min_range: float = 1.0,
     vertical_edges: bool = True,
+    cache: PrepCache | None = None,
 ) -> PreparedPairs:
     """Flatten every (frame, camera) pair, keeping points near that camera's view.
 
@@ -393,6 +489,7 @@ def prepare_pairs(
         T_rig_lidar_ref: (4, 4) reference (initial) extrinsic used to pick the points.
         fov_margin_deg: points up to this angle outside the image are kept.
         min_range: points nearer than this (metres, from the lidar) are dropped (the vehicle).
+        cache: keeps each frame's pairs for later calls on subsets of these frames.
     """
     T_ref = se3.validate_transform(T_rig_lidar_ref, "initial T_rig_lidar", tol=1e-5)
     Ps, Is, Ws, starts, cams, intr, greys, labels = [], [], [], [0], [], [], [], []
@@ -400,55 +497,31 @@ def prepare_pairs(
     twists: list[F64] | None = (
         [] if all(fr.lidar_twist_at_image is not None for fr in obs.frames) else None)
     tan_m = math.tan(math.radians(fov_margin_deg))
+    params = (T_ref.tobytes(), np.stack(obs.T_cam_rig).tobytes(), float(fov_margin_deg),
+              float(min_range), bool(vertical_edges))
     for fr in obs.frames:
-        xyz = fr.cloud.xyz
-        inten = fr.cloud.intensity
-        # A cloud without laser lines is put in scan-like order first: the result then does
-        # not depend on how its points were stored, and the kernels keep their cache hits.
-        # Its edge weights need no lines, so only the points near a camera get them.
-        layout = contrast_grid(xyz, fr.cloud.ring).kind
-        perm = angular_order(xyz) if layout == ANGULAR_GRID else None
-        without_lines += perm is not None
-        if perm is not None:
-            xyz = xyz[perm]
-            inten = None if inten is None else inten[perm]
-        rng = np.linalg.norm(xyz, axis=1)
-        views = [_pinhole_image(cam, img.grey())
-                 for cam, img in zip(obs.cameras, fr.images, strict=False)]
-        # Each camera's points in the lidar frame at its own image time (rig cameras on
-        # separate clocks); the edge weights, a property of the sweep, stay the cloud's.
-        xyz_cam = ([xyz] * len(obs.cameras) if fr.T_lidar_at_image is None else
-                   [se3.transform_points(T, xyz) for T in fr.T_lidar_at_image])
-        keeps = [
-            _near_view(K, cam.width, cam.height, obs.T_cam_rig[c] @ T_ref, xyz_cam[c], tan_m)
-            & (rng > min_range)
-            for c, (cam, (_, K)) in enumerate(zip(obs.cameras, views, strict=False))
-        ]
-        if perm is None:
-            line = (np.asarray(fr.cloud.ring, dtype=np.int64) if layout == RING_LINES
-                    else sweep_lines(xyz))
-            wts = _line_edge_weights(xyz, line, vertical=vertical_edges)
-        else:
-            near = np.logical_or.reduce(keeps)
-            wts = np.zeros(xyz.shape[0], dtype=np.float32)
-            wts[near] = angular_edge_weights(xyz[near], vertical=vertical_edges)
-        for c, (cam, (grey, K)) in enumerate(zip(obs.cameras, views, strict=False)):
-            keep = keeps[c]
-            fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
-            Ps.append(xyz_cam[c][keep].astype(np.float32))
-            Is.append(inten[keep] if inten is not None else np.full(int(keep.sum()), np.nan))
-            Ws.append(wts[keep])
-            kept = np.flatnonzero(keep)
-            srcs.append(base + (kept if perm is None else perm[kept]))
-            starts.append(starts[-1] + int(keep.sum()))
+        # a subset makes new frames, tuples and T_cam_rig of the same clouds, images and
+        # cameras: those objects and the matrices' values are the key
+        motion = None if fr.T_lidar_at_image is None else np.stack(fr.T_lidar_at_image)
+        fp = cached(cache, "frame pairs", (fr.cloud, *fr.images, *obs.cameras),
+                    (*params, None if motion is None else motion.tobytes()),
+                    partial(_frame_pairs, fr, obs.cameras, obs.T_cam_rig, T_ref, tan_m,
+                            min_range, vertical_edges))
+        without_lines += fp.without_lines
+        for c, cam in enumerate(obs.cameras):
+            Ps.append(fp.P[c])
+            Is.append(fp.intensity[c])
+            Ws.append(fp.weight[c])
+            srcs.append(base + fp.kept[c])
+            starts.append(starts[-1] + int(fp.P[c].shape[0]))
             cams.append(c)
-            intr.append([fx, fy, cx, cy])
-            greys.append(grey)
+            intr.append(fp.intr[c])
+            greys.append(fp.grey[c])
             if twists is not None:
                 assert fr.lidar_twist_at_image is not None
                 twists.append(np.asarray(fr.lidar_twist_at_image[c], dtype=np.float64))
             labels.append(f"{fr.label} {cam.frame}".strip())
-        base += xyz.shape[0]
+        base += fp.n_points
     if starts[-1] == 0:
         raise InsufficientDataError(
             "no lidar point falls in or near any camera image at the initial extrinsic: "
@@ -544,6 +617,29 @@ def visibility_mask(
     return keep
 
 
+def _histogram_image(grey: F32, contrast_px: float, blur_px: float, bins: int) -> NDArray[
+        np.uint16]:
+    """A grey image as the histogram kernel samples it: local contrast, blur, fixed point."""
+    g = local_contrast(grey, contrast_px) if contrast_px > 0 else grey
+    if blur_px > 0:
+        g = cv2.GaussianBlur(g, (0, 0), blur_px)
+    return pk.quantise_image(g, bins)
+
+
+def _edge_image(grey: F32, blur_px: float) -> F32:
+    """Sobel gradient magnitude normalised to its 99th percentile, blurred, max 1."""
+    gb = cv2.GaussianBlur(grey, (0, 0), 1.0)
+    gx = cv2.Sobel(gb, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(gb, cv2.CV_32F, 0, 1, ksize=3)
+    e = np.sqrt(gx * gx + gy * gy)
+    e /= max(float(np.percentile(e, 99.0)), 1e-6)
+    e = np.minimum(e, 1.0)
+    if blur_px > 0:
+        e = cv2.GaussianBlur(e, (0, 0), blur_px)
+        e /= max(float(e.max()), 1e-6)
+    return np.ascontiguousarray(e, dtype=np.float32)
+
+
 class HistogramCost:
     """MI, χ² or NID of the aggregated reflectivity x grey joint histogram.
 
@@ -558,6 +654,7 @@ class HistogramCost:
         mask: (N,) points that may vote (e.g. :func:`visibility_mask`), or None for all.
         contrast_px: when > 0, the grey image is replaced by its :func:`local_contrast` at
             this scale (pixels) before the blur; 0 keeps Pandey's plain grey level.
+        cache: keeps each image's preparation for costs built on subsets of these pairs.
 
     Data that do not depend on the candidate are laid out once here for the kernel: points
     as float32 x, y, z rows, the reflectivity bin of each point, and the images as uint16
@@ -575,6 +672,7 @@ class HistogramCost:
         use_numba: bool = True,
         mask: NDArray[np.bool_] | None = None,
         contrast_px: float = 0.0,
+        cache: PrepCache | None = None,
     ) -> None:
         if not 2 <= bins <= 256:
             raise InputFormatError(f"bins: expected 2..256, got {bins}")
@@ -611,13 +709,9 @@ class HistogramCost:
         pair_of = np.searchsorted(pairs.starts, idx, side="right") - 1
         counts = np.bincount(pair_of, minlength=pairs.n_pairs)
         self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        imgs = []
-        for g in pairs.grey:
-            if contrast_px > 0:
-                g = local_contrast(g, contrast_px)
-            if blur_px > 0:
-                g = cv2.GaussianBlur(g, (0, 0), blur_px)
-            imgs.append(pk.quantise_image(g, bins))
+        imgs = [cached(cache, "histogram image", (g,), (contrast_px, blur_px, bins),
+                       partial(_histogram_image, g, contrast_px, blur_px, bins))
+                for g in pairs.grey]
         self._imgs = imgs
         self._flat, self._off, self._wh = _flat_images(imgs)
         self._bandwidth: tuple[float, float] | None = None
@@ -763,6 +857,7 @@ class EdgeCost:
         blur_px: float = 2.0,
         use_numba: bool = True,
         mask: NDArray[np.bool_] | None = None,
+        cache: PrepCache | None = None,
     ) -> None:
         self.pairs = pairs
         self.use_numba = use_numba
@@ -779,18 +874,8 @@ class EdgeCost:
         counts = np.bincount(pair_of, minlength=pairs.n_pairs)
         self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self._total = float(np.sum(self._w, dtype=np.float64))
-        imgs = []
-        for g in pairs.grey:
-            gb = cv2.GaussianBlur(g, (0, 0), 1.0)
-            gx = cv2.Sobel(gb, cv2.CV_32F, 1, 0, ksize=3)
-            gy = cv2.Sobel(gb, cv2.CV_32F, 0, 1, ksize=3)
-            e = np.sqrt(gx * gx + gy * gy)
-            e /= max(float(np.percentile(e, 99.0)), 1e-6)
-            e = np.minimum(e, 1.0)
-            if blur_px > 0:
-                e = cv2.GaussianBlur(e, (0, 0), blur_px)
-                e /= max(float(e.max()), 1e-6)
-            imgs.append(np.ascontiguousarray(e, dtype=np.float32))
+        imgs = [cached(cache, "edge image", (g,), (blur_px,), partial(_edge_image, g, blur_px))
+                for g in pairs.grey]
         self._imgs = imgs
         self._flat, self._off, self._wh = _flat_images(imgs)
 

@@ -45,6 +45,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Mapping
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -59,6 +60,8 @@ from camlidar.costs.scan_image_cost import (
     EdgeCost,
     HistogramCost,
     PreparedPairs,
+    PrepCache,
+    cached,
     prepare_pairs,
     visibility_mask,
 )
@@ -171,6 +174,7 @@ def reflectivity_contrast_observations(
     obs: ScanImageObservations,
     config: Mapping[str, Any],
     grids: list[ContrastGrid] | None = None,
+    cache: PrepCache | None = None,
 ) -> ScanImageObservations:
     """``obs`` with every cloud's reflectivity replaced by its :func:`reflectivity_contrast`.
 
@@ -180,7 +184,8 @@ def reflectivity_contrast_observations(
     Each cloud's grid is its sweep's (laser lines × azimuth) when it is a spinning sweep in
     firing order or has ring indices, else an elevation × azimuth grid
     (:func:`~camlidar.costs.reflectivity_contrast.contrast_grid`); ``grids``, when given,
-    receives each cloud's choice (for the result's diagnostics).
+    receives each cloud's choice (for the result's diagnostics); ``cache`` keeps each
+    cloud's contrast for calls on subsets of these frames.
     """
     px = float(config.get("contrast_px", 0.0))
     if not bool(config.get("reflectivity_contrast", False)) or not px > 0:
@@ -193,11 +198,18 @@ def reflectivity_contrast_observations(
         if cl.intensity is None:
             frames.append(fr)
             continue
-        c, grid = reflectivity_contrast_and_grid(cl.xyz, cl.intensity, cl.ring, sigma)
+        # the contrast cloud itself is kept: the later steps' cache entries are keyed by it
+        contrast, grid = cached(cache, "reflectivity contrast", (cl,), (sigma,),
+                                partial(_contrast_cloud, cl, sigma))
         if grids is not None:
             grids.append(grid)
-        frames.append(dataclasses.replace(fr, cloud=dataclasses.replace(cl, intensity=c)))
+        frames.append(dataclasses.replace(fr, cloud=contrast))
     return dataclasses.replace(obs, frames=tuple(frames))
+
+
+def _contrast_cloud(cl: Any, sigma: float) -> tuple[Any, ContrastGrid]:
+    c, grid = reflectivity_contrast_and_grid(cl.xyz, cl.intensity, cl.ring, sigma)
+    return dataclasses.replace(cl, intensity=c), grid
 
 
 def make_cost(
@@ -206,11 +218,12 @@ def make_cost(
     config: Mapping[str, Any],
     blur_px: float,
     mask: NDArray[np.bool_] | None = None,
+    cache: PrepCache | None = None,
 ) -> HistogramCost | EdgeCost:
     """The cost a method optimises at one coarse-to-fine level (``statistic`` or ``edge``)."""
     if statistic == "edge":
         # Edges need more blur than intensities for the same basin: x2, at least 1 px.
-        return EdgeCost(pairs, blur_px=max(2.0 * blur_px, 1.0), mask=mask)
+        return EdgeCost(pairs, blur_px=max(2.0 * blur_px, 1.0), mask=mask, cache=cache)
     return HistogramCost(
         pairs,
         statistic,
@@ -220,6 +233,7 @@ def make_cost(
         blur_px=blur_px,
         mask=mask,
         contrast_px=float(config.get("contrast_px", 0.0)),
+        cache=cache,
     )
 
 
@@ -324,6 +338,8 @@ def _frame_jackknife(
     n = len(obs.frames)  # >= 2: checked by calibrate_scan_image before any work
     t0 = time.perf_counter()
     sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
+    # every subset's frames are the data's: their preparation is done once
+    cache = PrepCache()
     T_inv = se3.inverse(T)
     xs = []
     offsets = []  # each subset's clock offset, ms (estimate_clock_offset)
@@ -331,7 +347,7 @@ def _frame_jackknife(
         keep = [j for j in range(n) if j != i]
         try:
             sub = calibrate_scan_image(obs.subset(frames=keep), statistic, sub_cfg, initial,
-                                       method)
+                                       method, prep_cache=cache)
         except CalibrationError as exc:
             # Same type, but say that it is the jackknife's subset that failed.
             raise type(exc)(f"option frame_jackknife: without frame {i}: {exc}") from exc
@@ -565,8 +581,13 @@ def calibrate_scan_image(
     config: Mapping[str, Any],
     initial: CalibrationResult | None,
     method: str,
+    prep_cache: PrepCache | None = None,
 ) -> CalibrationResult:
-    """Run the targetless pipeline with ``statistic`` (``mi``, ``chi2``, ``nid``, ``edge``)."""
+    """Run the targetless pipeline with ``statistic`` (``mi``, ``chi2``, ``nid``, ``edge``).
+
+    ``prep_cache`` keeps the per-frame and per-image preparation for later runs on subsets
+    of the same frames (the frame jackknife's); the results are the same bits without it.
+    """
     if not isinstance(obs, ScanImageObservations):
         raise InputFormatError(
             f"{method}: expects scan-image observations, got {type(obs).__name__}"
@@ -633,12 +654,13 @@ def calibrate_scan_image(
         )
     grids: list[ContrastGrid] = []
     obs_c = (obs if statistic == "edge"
-             else reflectivity_contrast_observations(obs, config, grids))
+             else reflectivity_contrast_observations(obs, config, grids, prep_cache))
     pairs = prepare_pairs(
         obs_c,
         T_start,
         fov_margin_deg=float(config["fov_margin_deg"]),
         vertical_edges=bool(config["vertical_edges"]),
+        cache=prep_cache,
     )
     # The global stage's coarse searches keep the raw reflectivity: its region-scale
     # dependence on the image widens the basin (KITTI drive 0005: one start of ten reaches
@@ -698,12 +720,13 @@ def calibrate_scan_image(
         pp = coarse_pairs if coarse else pairs
         if cfg["visibility"]:  # the mask depends on the pose: no reuse
             return _overlap_floor(make_cost(stat, pp, cfg, level_blur,
-                                            visibility_mask(pp, T_ref)))
+                                            visibility_mask(pp, T_ref), prep_cache))
         # Without visibility a level's cost does not depend on the pose: build it once (the
         # blurred images, bins and compacted points) for every start and stage.
         key = (stat, level_blur, id(cfg), coarse and pp is not pairs)
         if key not in cost_cache:
-            cost_cache[key] = _overlap_floor(make_cost(stat, pp, cfg, level_blur, None))
+            cost_cache[key] = _overlap_floor(make_cost(stat, pp, cfg, level_blur, None,
+                                                       prep_cache))
         return cost_cache[key]
 
     def cost_at(
