@@ -234,3 +234,24 @@ def test_deskewed_raw_frames_carry_the_lidar_velocity(shared_data: Path, tmp_pat
     np.testing.assert_array_equal(tw0[0][3:], rec[17:20])
     # the deskewing itself is unchanged by the calibration file: the same points
     np.testing.assert_array_equal(bare.frames[0].cloud.xyz, obs.frames[0].cloud.xyz)
+
+
+def test_clock_offset_moves_the_deskewed_scans_on(shared_data: Path) -> None:
+    # what a result's estimated offset does (ScanImageObservations.at_clock_offset), in the
+    # reader: the deskewed scan moved on by the OXTS velocity to 4 ms after the trigger
+    opts = {"cameras": "2", "frames": "0:22:7", "deskew": True}
+    base = read_kitti_raw(shared_data / RAW5, opts)
+    late = read_kitti_raw(shared_data / RAW5, {**opts, "clock_offset": 0.004})
+    want = base.at_clock_offset(0.004)
+    for f, g in zip(late.frames, want.frames, strict=True):
+        np.testing.assert_allclose(f.cloud.xyz, g.points_for_camera(0), rtol=0, atol=1e-12)
+    moved = np.linalg.norm(late.frames[0].cloud.xyz - base.frames[0].cloud.xyz, axis=1)
+    # measured 0.2-6.1 cm: 3.6 m/s over 4 ms is 1.4 cm, the 0.145 rad/s turn 4.6 cm at 80 m
+    assert 0.001 < moved.min() and 0.02 < moved.max() < 0.1
+    with pytest.raises(InputFormatError, match="give deskew=true too"):
+        read_kitti_raw(shared_data / RAW5, {"frames": "0", "clock_offset": 0.004})
+    with pytest.raises(InputFormatError, match="option clock_offset: expected"):
+        read_kitti_raw(shared_data / RAW5, {**opts, "clock_offset": "4ms"})
+    for key, value in (("deskew", True), ("clock_offset", 0.004)):
+        with pytest.raises(InputFormatError, match=f"option {key}: for KITTI raw drives"):
+            read_kitti_object(shared_data / OBJ, {"frames": "1,2", key: value})

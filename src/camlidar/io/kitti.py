@@ -38,13 +38,17 @@ instant KITTI triggers the cameras, from the OXTS speed and yaw rate and the poi
 the scan's sides, 90 degrees off, are 25 ms from that instant, 8-14 cm of travel at drive
 0005's 3.1-5.8 m/s); deskewed frames also carry the lidar's velocity then
 (``ScanImageFrame.lidar_twist_at_image``, the same for every camera: KITTI triggers them
-together), from the frame's OXTS record (:func:`oxts_lidar_twist`). The calibration file's
+together), from the frame's OXTS record (:func:`oxts_lidar_twist`), and ``clock_offset``
+(seconds, with ``deskew``) moves each deskewed scan on by that velocity to the instant that
+far after the trigger (the images' exposure, e.g. an offset ``estimate_clock_offset``
+found; first order, as the costs apply one). The calibration file's
 extrinsic is returned as ``nominal`` (the search start when no initial guess is given, and
 the reference for benchmarks).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -321,14 +325,31 @@ def find_raw_drive(path: Path) -> Path | None:
 
 
 def _check_options(options: Mapping[str, Any]) -> None:
-    unknown = set(options) - {"frames", "cameras", "camera", "max_frames", "deskew"}
+    known = {"frames", "cameras", "camera", "max_frames", "deskew", "clock_offset"}
+    unknown = set(options) - known
     if unknown:
         raise InputFormatError(
             f"KITTI reader: unknown option(s) {sorted(unknown)} "
-            "(options: frames, cameras, max_frames, deskew)"
+            "(options: frames, cameras, max_frames, deskew, clock_offset)"
         )
     if "deskew" in options and not isinstance(options["deskew"], bool):
         raise InputFormatError(f"option deskew: expected true or false, got {options['deskew']!r}")
+
+
+def _clock_offset(options: Mapping[str, Any]) -> float:
+    """Option ``clock_offset`` (seconds, raw drives with ``deskew``), 0 when not given."""
+    raw = options.get("clock_offset")
+    if raw is None:
+        return 0.0
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not (
+            np.isfinite(raw) and abs(raw) <= 1.0):
+        raise InputFormatError(
+            f"option clock_offset: expected a finite number of seconds within +-1, got {raw!r}")
+    if not options.get("deskew", False):
+        raise InputFormatError(
+            "option clock_offset: moves the deskewed scans on by the OXTS motion; give "
+            "deskew=true too")
+    return float(raw)
 
 
 def _select(
@@ -403,6 +424,10 @@ def read_kitti_object(
     root = kitti_object_split(Path(path))
     if root is None:
         raise InputFormatError(f"{path}: not a KITTI object folder (calib/, velodyne/, image_<i>/)")
+    for key in ("deskew", "clock_offset"):
+        if options.get(key):  # the object split has no OXTS: nothing to move the scans by
+            raise InputFormatError(f"option {key}: for KITTI raw drives (OXTS); the object "
+                                   "split has no vehicle motion")
     bins = sorted((root / "velodyne").glob("*.bin"))
     frames, cams, note = _select([b.stem for b in bins], options, root)
     calibs: dict[str, KittiCalibration] = {}
@@ -452,6 +477,7 @@ def read_kitti_raw(
     calib = read_raw_calibration(drive)
     sizes = dict(calib.sizes)
     deskew = bool(options.get("deskew", False))
+    offset = _clock_offset(options)
     T_velo_imu = read_imu_to_velo(drive) if deskew else None
     out_frames = []
     for k in frames:
@@ -476,6 +502,11 @@ def read_kitti_raw(
             # one trigger for every camera: the lidar's velocity at it, once per camera
             twist = _oxts_twist(drive, int(stem), T_velo_imu)
             twists = tuple(twist.copy() for _ in cams)
+            if offset:
+                # the images exposed `offset` after the trigger: on by the velocity then
+                # (first order, as the histogram costs apply an estimated offset)
+                moved = se3.transform_points(se3.se3_exp(-offset * twist), cloud.xyz)
+                cloud = dataclasses.replace(cloud, xyz=moved)
         out_frames.append(ScanImageFrame(cloud, tuple(images), stem, None, twists))
     cameras, T_cam_rig, T0 = _rig(calib, cams, sizes)
     return _with_frames_report(ScanImageObservations(
