@@ -67,11 +67,10 @@ def run(args: argparse.Namespace) -> int:
               + " ".join(f"{np.degrees(v):.3f}" for v in sig[3:])
               + (f" with {held[1]} unobservable direction(s) held (see the note)"
                  if held[1] else ""))
-    offset = result.diagnostics.get("clock_offset_ms")
-    if isinstance(offset, (int, float)):
-        sigma = result.diagnostics.get("clock_offset_sigma_ms")
-        print(f"  clock offset: {offset:+.2f}"
-              + (f" +- {sigma:.2f}" if isinstance(sigma, (int, float)) else "")
+    clock = result.clock_offset_ms()
+    if clock is not None:
+        print(f"  clock offset: {clock[0]:+.2f}"
+              + ("" if clock[1] is None else f" +- {clock[1]:.2f}")
               + " ms (camera stamp + offset = the lidar clock's time of the image)")
     # A direction the data do not determine (held at the start, its variance inflated) is
     # explained in the result's note; methods that can tell a weak direction say how to fix it.

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-from collections.abc import Mapping
 from typing import Any
 
 
@@ -20,12 +19,12 @@ def run(args: argparse.Namespace) -> int:
 
     result, truth = load_result(args.result), load_result(args.truth)
     errors = compare_results(result, truth)
-    clock = _clock_offset_error(result.diagnostics, truth.diagnostics)
+    got, want = result.clock_offset_ms(), truth.clock_offset_ms()
     if args.json:
         doc: dict[str, Any] = {"method": result.method,
                                "extrinsics": [e.as_dict() for e in errors]}
-        if clock is not None:
-            doc["clock_offset_error_ms"] = clock[0]
+        if got is not None and want is not None:
+            doc["clock_offset_error_ms"] = got[0] - want[0]
         print(json.dumps(doc))
         return 0
     from rich.console import Console
@@ -38,23 +37,9 @@ def run(args: argparse.Namespace) -> int:
         table.add_row(f"T_{e.parent}_{e.child}", f"{e.rotation_deg:.4f}",
                       f"{e.translation_m:.4f}", "-" if e.nees is None else f"{e.nees:.2f}")
     Console().print(table)
-    if clock is not None:
-        err, got, want, sigma = clock
+    if got is not None and want is not None:
+        err, sigma = got[0] - want[0], got[1]
         in_sigma = "" if sigma is None else f", {abs(err) / sigma:.2f} sigma"
-        print(f"clock offset: {got:+.2f} ms against {want:+.2f} ms (error {err:+.2f} ms"
+        print(f"clock offset: {got[0]:+.2f} ms against {want[0]:+.2f} ms (error {err:+.2f} ms"
               f"{in_sigma})")
     return 0
-
-
-def _clock_offset_error(
-    diag: Mapping[str, Any], truth: Mapping[str, Any]
-) -> tuple[float, float, float, float | None] | None:
-    """(error, estimate, truth, sigma or None) in ms when both hold a clock offset."""
-    def number(v: Any) -> float | None:
-        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-
-    got, want = number(diag.get("clock_offset_ms")), number(truth.get("clock_offset_ms"))
-    if got is None or want is None:
-        return None
-    sigma = number(diag.get("clock_offset_sigma_ms"))
-    return got - want, got, want, sigma if sigma is not None and sigma > 0 else None

@@ -54,3 +54,17 @@ class CalibrationResult:
     def primary(self) -> Extrinsic:
         """The first extrinsic (the only one for single-pair methods)."""
         return self.extrinsics[0]
+
+    def clock_offset_ms(self) -> tuple[float, float | None] | None:
+        """The camera-lidar clock offset the result holds (``estimate_clock_offset``, or a
+        simulated truth's), ms, with its 1-sigma (None when not stated), read from the
+        diagnostics ``clock_offset_ms`` / ``clock_offset_sigma_ms``; None without one. An
+        image stamped ``s`` by the camera was taken at lidar time ``s + offset``."""
+        def number(v: Any) -> float | None:
+            return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+        offset = number(self.diagnostics.get("clock_offset_ms"))
+        if offset is None:
+            return None
+        sigma = number(self.diagnostics.get("clock_offset_sigma_ms"))
+        return offset, sigma if sigma is not None and sigma > 0 else None

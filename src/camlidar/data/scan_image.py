@@ -13,16 +13,7 @@ from camlidar.data.views import LaserView
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 
-__all__ = ["ScanImageFrame", "ScanImageObservations", "clock_offset_s"]
-
-
-def clock_offset_s(result: Any) -> float | None:
-    """A calibration result's estimated camera-lidar clock offset in seconds (its
-    diagnostics' ``clock_offset_ms``), or None (no result, or none estimated)."""
-    ms = None if result is None else getattr(result, "diagnostics", {}).get("clock_offset_ms")
-    if isinstance(ms, bool) or not isinstance(ms, (int, float)):
-        return None
-    return float(ms) / 1000.0
+__all__ = ["ScanImageFrame", "ScanImageObservations"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -224,11 +215,11 @@ class ScanImageObservations:
     def laser_views(self, result: Any = None) -> list[LaserView]:
         """One view per (frame, camera): the image and the sweep's points in the lidar frame
         (at that camera's image time, :meth:`ScanImageFrame.points_for_camera`); with a
-        ``result`` that estimated a clock offset (``clock_offset_ms``), at the images' times
-        on the lidar's clock (:meth:`at_clock_offset`)."""
-        offset = clock_offset_s(result)
-        if offset is not None:
-            return self.at_clock_offset(offset).laser_views()
+        ``result`` that estimated a clock offset (``CalibrationResult.clock_offset_ms``), at
+        the images' times on the lidar's clock (:meth:`at_clock_offset`)."""
+        clock = None if result is None else result.clock_offset_ms()
+        if clock is not None:
+            return self.at_clock_offset(clock[0] / 1000.0).laser_views()
         views = []
         for fr in self.frames:
             for i, (img, cam) in enumerate(zip(fr.images, self.cameras, strict=False)):

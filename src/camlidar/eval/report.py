@@ -244,19 +244,18 @@ def _svg_slice(offsets: NDArray[np.float64], values: NDArray[np.float64], unit_s
 
 def _clock_section(result: CalibrationResult) -> str:
     """The estimated camera-lidar clock offset and the statistic's profile over it, or ""."""
-    d = result.diagnostics
-    profile = d.get("clock_offset_profile")
-    offset = d.get("clock_offset_ms")
-    if not isinstance(offset, (int, float)) or not isinstance(profile, list) or not profile:
+    clock = result.clock_offset_ms()
+    profile = result.diagnostics.get("clock_offset_profile")
+    if clock is None or not isinstance(profile, list) or not profile:
         return ""
+    offset, sigma = clock
     prof = np.array(sorted((float(a), float(b)) for a, b in profile))
-    sigma = d.get("clock_offset_sigma_ms")
-    pm = f" &plusmn; {sigma:.2f}" if isinstance(sigma, (int, float)) else ""
-    chart = _svg_slice(prof[:, 0] - float(offset), prof[:, 1], 1.0, "ms from the estimate",
+    pm = "" if sigma is None else f" &plusmn; {sigma:.2f}"
+    chart = _svg_slice(prof[:, 0] - offset, prof[:, 1], 1.0, "ms from the estimate",
                        "statistic vs clock offset", 0.0)
     return (
         "<h2>Clock offset</h2>"
-        f"<p>{float(offset):+.2f}{pm} ms: an image stamped s by the camera was taken at lidar "
+        f"<p>{offset:+.2f}{pm} ms: an image stamped s by the camera was taken at lidar "
         "time s + offset (option estimate_clock_offset). The chart is the statistic, "
         "maximised over the pose, at each offset tried; the dashed line is the estimate.</p>"
         "<div class='slices'>" + chart + "</div>"

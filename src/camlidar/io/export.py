@@ -143,13 +143,10 @@ def _matrix_rows(T: np.ndarray, indent: str) -> str:
 
 def _clock_offset(result: CalibrationResult) -> tuple[float, float | None] | None:
     """(seconds, sigma seconds or None) of an estimated camera-lidar clock offset, or None."""
-    d = result.diagnostics
-    ms = d.get("clock_offset_ms")
-    if isinstance(ms, bool) or not isinstance(ms, (int, float)):
+    clock = result.clock_offset_ms()
+    if clock is None:
         return None
-    sigma = d.get("clock_offset_sigma_ms")
-    return float(ms) / 1000.0, (float(sigma) / 1000.0 if isinstance(sigma, (int, float))
-                                and not isinstance(sigma, bool) else None)
+    return clock[0] / 1000.0, None if clock[1] is None else clock[1] / 1000.0
 
 
 def _kalibr(e: Extrinsic, clock: tuple[float, float | None] | None) -> str:

@@ -33,13 +33,14 @@ def _batch(T: Any) -> F64:
 
 def _scan_image(obs: Any, config: Mapping[str, Any], result: CalibrationResult) -> Objective:
     from camlidar.costs.scan_image_cost import prepare_pairs, visibility_mask
-    from camlidar.data.scan_image import ScanImageObservations, clock_offset_s
+    from camlidar.data.scan_image import ScanImageObservations
     from camlidar.methods.targetless import make_cost, selected_frames
 
     if not isinstance(obs, ScanImageObservations):
         raise InputFormatError(f"{result.method}: expects scan-image observations")
     obs = selected_frames(obs, config)
-    offset = clock_offset_s(result)
+    clock = result.clock_offset_ms()
+    offset = None if clock is None else clock[0] / 1000.0
     if offset is not None:  # the statistic as the method maximised it, at its clock offset
         obs = obs.at_clock_offset(offset)
     T_hat = result.get(obs.rig_frame, obs.lidar_frame).T
