@@ -24,10 +24,37 @@ __all__ = [
     "DROP_DUPLICATE",
     "DROP_NO_PARTNER",
     "DROP_UNCLAIMED",
+    "MAX_CLOCK_OFFSET_S",
     "SyncReport",
+    "clock_offset_option",
     "pair_messages",
     "pair_stamps",
 ]
+
+# The largest camera-lidar clock offset a reader accepts: a larger one is a wrong clock or
+# wrong units (ms given for s), not a camera's latency.
+MAX_CLOCK_OFFSET_S = 1.0
+
+
+def clock_offset_option(raw: Any) -> float:
+    """Reader option ``clock_offset`` (seconds: an image stamped ``s`` by the camera was
+    taken at lidar time ``s + offset``) as a float; 0 when not given (None or ``""``).
+    Numbers and numeric text are read; anything else, a bool, a non-finite value or one
+    beyond :data:`MAX_CLOCK_OFFSET_S` raises InputFormatError."""
+    if raw is None or raw == "":
+        return 0.0
+    if isinstance(raw, bool):  # float(True) would be 1 s
+        raise InputFormatError(f"option clock_offset: expected seconds, got {raw!r}")
+    try:
+        d = float(raw)
+    except (TypeError, ValueError):
+        raise InputFormatError(f"option clock_offset: expected seconds, got {raw!r}") from None
+    if not (np.isfinite(d) and abs(d) <= MAX_CLOCK_OFFSET_S):
+        raise InputFormatError(
+            f"option clock_offset: expected a finite number of seconds within "
+            f"+-{MAX_CLOCK_OFFSET_S:g}, got {raw!r}"
+        )
+    return d
 
 DROP_NO_PARTNER = "no partner within tolerance"
 DROP_DUPLICATE = "duplicate claim (a closer message took the partner)"

@@ -60,6 +60,7 @@ from numpy.typing import NDArray
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image, PointCloud
 from camlidar.data.sweep_motion import deskew_to_forward
+from camlidar.data.time_sync import MAX_CLOCK_OFFSET_S, clock_offset_option
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
@@ -341,15 +342,15 @@ def _clock_offset(options: Mapping[str, Any]) -> float:
     raw = options.get("clock_offset")
     if raw is None:
         return 0.0
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not (
-            np.isfinite(raw) and abs(raw) <= 1.0):
-        raise InputFormatError(
-            f"option clock_offset: expected a finite number of seconds within +-1, got {raw!r}")
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):  # numbers only here
+        raise InputFormatError(f"option clock_offset: expected a finite number of seconds "
+                               f"within +-{MAX_CLOCK_OFFSET_S:g}, got {raw!r}")
+    offset = clock_offset_option(raw)
     if not options.get("deskew", False):
         raise InputFormatError(
             "option clock_offset: moves the deskewed scans on by the OXTS motion; give "
             "deskew=true too")
-    return float(raw)
+    return offset
 
 
 def _select(
@@ -497,10 +498,12 @@ def read_kitti_raw(
             # come about 10 ms later and are not the exposure (deskewing to them moved the
             # fitted extrinsic 4-8 cm along the optical axis, README). The HDL-64E sweeps
             # clockwise seen from above.
-            speed, yaw_rate = _oxts_motion(drive, int(stem))
-            cloud = deskew_to_forward(cloud, speed, yaw_rate, clockwise=True)
+            # the frame's OXTS record, read once: forward speed vf and yaw rate wz for the
+            # deskew, all of it for the lidar's velocity
+            rec = _oxts_record(drive, int(stem), 20)
+            cloud = deskew_to_forward(cloud, rec[8], rec[19], clockwise=True)
             # one trigger for every camera: the lidar's velocity at it, once per camera
-            twist = _oxts_twist(drive, int(stem), T_velo_imu)
+            twist = _oxts_twist(rec, drive, int(stem), T_velo_imu)
             twists = tuple(twist.copy() for _ in cams)
             if offset:
                 # the images exposed `offset` after the trigger: on by the velocity then
@@ -526,15 +529,9 @@ def _oxts_record(drive: Path, index: int, fields: int) -> list[float]:
     return v
 
 
-def _oxts_motion(drive: Path, index: int) -> tuple[float, float]:
-    """Forward speed (m/s) and yaw rate (rad/s) of OXTS record ``index`` (fields vf, wz)."""
-    v = _oxts_record(drive, index, 20)
-    return v[8], v[19]
-
-
-def _oxts_twist(drive: Path, index: int, T_velo_imu: F64 | None) -> F64:
-    """:func:`oxts_lidar_twist` of OXTS record ``index`` (through ``wz``, index 19)."""
-    v = _oxts_record(drive, index, 20)
+def _oxts_twist(v: list[float], drive: Path, index: int, T_velo_imu: F64 | None) -> F64:
+    """:func:`oxts_lidar_twist` of ``v``, drive ``drive``'s OXTS record ``index`` (its
+    numbers through ``wz``, index 19, must be finite)."""
     if not np.all(np.isfinite(v[:20])):
         raise InputFormatError(f"{drive / 'oxts' / 'data' / f'{index:010d}.txt'}: OXTS "
                                "record has NaN or infinite values")

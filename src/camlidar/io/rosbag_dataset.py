@@ -94,7 +94,7 @@ from camlidar.data.rig import CameraRig
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image
 from camlidar.data.sweep_motion import deskew_with_trajectory, lidar_motion, lidar_twist
-from camlidar.data.time_sync import SyncReport, pair_messages
+from camlidar.data.time_sync import SyncReport, clock_offset_option, pair_messages
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.io import rosbag
@@ -117,9 +117,6 @@ _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometr
 # Decoded images a motion-lrf or pushbroom-rig read may hold (those methods use every
 # consecutive frame): a 10-minute 30 Hz 720p recording is 50 GB.
 MAX_DECODED_IMAGE_BYTES = 8 * 2**30
-# The largest clock_offset accepted: a larger one is a wrong clock or wrong units (ms given
-# for s), not a camera's latency.
-MAX_CLOCK_OFFSET_S = 1.0
 
 
 def is_bag(path: str | Path) -> bool:
@@ -149,25 +146,6 @@ def _tolerance(options: Mapping[str, Any], kind: str) -> float:
     if not (np.isfinite(tol) and tol > 0):
         raise InputFormatError(f"sync_tolerance: must be a positive number of seconds, got {tol}")
     return tol
-
-
-def _clock_offset(options: Mapping[str, Any]) -> float:
-    """Option ``clock_offset``: seconds added to the camera stamps for the lidar's clock."""
-    raw = options.get("clock_offset")
-    if raw is None or raw == "":
-        return 0.0
-    if isinstance(raw, bool):  # float(True) would be 1 s
-        raise InputFormatError(f"option clock_offset: expected seconds, got {raw!r}")
-    try:
-        d = float(raw)
-    except (TypeError, ValueError):
-        raise InputFormatError(f"option clock_offset: expected seconds, got {raw!r}") from None
-    if not (np.isfinite(d) and abs(d) <= MAX_CLOCK_OFFSET_S):
-        raise InputFormatError(
-            f"option clock_offset: expected a finite number of seconds within "
-            f"+-{MAX_CLOCK_OFFSET_S:g}, got {raw!r}"
-        )
-    return d
 
 
 def _topic_list(options: Mapping[str, Any], key: str) -> list[str]:
@@ -332,7 +310,7 @@ def _rig_mounting(path: Path, cams: list[tuple[str, Any]], body: str) -> list[An
 
 def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageObservations:
     kind = "scan-image"
-    clock_offset = _clock_offset(options)
+    clock_offset = clock_offset_option(options.get("clock_offset"))
     cams = _cameras(path, options, kind, rig=True)
     lidar_topic = _text(options, "lidar_topic", True, kind)
     assert lidar_topic is not None
