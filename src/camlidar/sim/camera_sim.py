@@ -60,15 +60,34 @@ def pixel_rays(camera: Any, supersample: int = 1) -> Array:
 
 
 def _cast(scene: Scene, rays_cam: Array, T_world_cam: Array) -> tuple[RayHits, Array]:
-    R = T_world_cam[:3, :3]
+    """Cast (H, W, k*k, 3) camera rays from one pose (4, 4) or one pose a row (H, 4, 4)."""
     flat = rays_cam.reshape(-1, 3)
-    d_world = se3.transform_points(se3.make_transform(R, np.zeros(3)), flat)
-    return raycast(scene, T_world_cam[:3, 3], d_world), flat
+    if T_world_cam.ndim == 2:
+        R = T_world_cam[:3, :3]
+        d_world = se3.transform_points(se3.make_transform(R, np.zeros(3)), flat)
+        return raycast(scene, T_world_cam[:3, 3], d_world), flat
+    # a rolling shutter: every row from its own pose (its sub-pixel samples with it)
+    per_row = rays_cam.reshape(rays_cam.shape[0], -1, 3)
+    d_world = np.einsum("hij,hnj->hni", T_world_cam[:, :3, :3], per_row).reshape(-1, 3)
+    origins = np.repeat(T_world_cam[:, :3, 3], per_row.shape[1], axis=0)
+    return raycast(scene, origins, d_world), flat
+
+
+def _poses(T_world_cam: ArrayLike, camera: Any) -> Array:
+    """One validated (4, 4) pose, or (H, 4, 4) poses of the rows of a rolling shutter."""
+    T = np.asarray(T_world_cam, dtype=np.float64)
+    if T.ndim == 3:
+        if T.shape[0] != int(camera.height):
+            raise InputFormatError(
+                f"T_world_cam: {T.shape[0]} row poses for an image of {camera.height} rows"
+            )
+        return np.stack([se3.validate_transform(t, "T_world_cam") for t in T])
+    return se3.validate_transform(T, "T_world_cam")
 
 
 def pixel_hits(scene: Scene, camera: Any, T_world_cam: ArrayLike) -> RayHits:
     """Ray hits of every pixel centre, (H * W) rays in row-major order (index v * W + u)."""
-    T = se3.validate_transform(T_world_cam, "T_world_cam")
+    T = _poses(T_world_cam, camera)
     hits, _ = _cast(scene, pixel_rays(camera, 1), T)
     return hits
 
@@ -127,7 +146,7 @@ def shaded_intensity(
     Same arguments and shading as :func:`render`; for studies that ray cast a view once and
     draw its pixel noise many times.
     """
-    T = se3.validate_transform(T_world_cam, "T_world_cam")
+    T = _poses(T_world_cam, camera)
     intensity, _, _ = _shade(scene, camera, T, gain, offset, light_dir_world, ambient,
                              int(supersample), background)
     return intensity
@@ -161,7 +180,9 @@ def render(
     Args:
         scene: what to render.
         camera: a model from :mod:`camlidar.geometry.camera`.
-        T_world_cam: (4, 4) pose of the camera optical frame in the world.
+        T_world_cam: (4, 4) pose of the camera optical frame in the world, or (H, 4, 4) one
+            pose per image row (a rolling shutter: row ``v``'s pixels are cast from
+            ``T_world_cam[v]``).
         rng: needed when ``noise_sigma > 0``.
         stamp: exposure time written into the image.
 
@@ -170,7 +191,7 @@ def render(
         (H, W) float64: z of the surface seen through each pixel centre, in the camera frame,
         metres; inf where the ray hits nothing.
     """
-    T = se3.validate_transform(T_world_cam, "T_world_cam")
+    T = _poses(T_world_cam, camera)
     k = int(supersample)
     intensity, rays, hits = _shade(scene, camera, T, gain, offset, light_dir_world, ambient,
                                    k, background)

@@ -26,7 +26,10 @@ With ``deskewed`` its sweeps are snapshots from the stops' poses, as after exact
 ``image_delay`` (seconds) takes every image that long after the instant its sweep's points
 refer to, from ``T_world_lidar @ se3_exp(image_delay * twist)``, while the images keep that
 instant's stamp: a camera clock ``image_delay`` behind the lidar's, which method option
-``estimate_clock_offset`` finds as ``+image_delay``.
+``estimate_clock_offset`` finds as ``+image_delay``. ``rolling_shutter`` (seconds, the
+readout time) exposes row ``v`` of an ``H``-row image ``v * rolling_shutter / H`` after the
+image's time, each row rendered from where the moving car is then, as a rolling-shutter
+camera does (method option ``rolling_shutter_s``).
 
 Monte-Carlo studies that need many noise draws of one drive use
 :func:`spinning_lidar_scene` (ray cast once: the street, the stops and the truth of
@@ -179,6 +182,7 @@ def _meta(seed: int, scene: str, n_scans: int, cameras: int, lidar: str) -> dict
 def _dataset(
     rig: _Rig, frames: list[ScanImageFrame], nominal: F64, meta: dict[str, Any],
     clock_offset_s: float | None = None,
+    rolling_shutter_s: float = 0.0,
 ) -> SimulatedDataset:
     cams, T_cam_rig = rig.cams, rig.T_cam_rig
     obs = ScanImageObservations(
@@ -197,7 +201,9 @@ def _dataset(
         ),
         # a moving car's camera clock: its offset from the lidar's (image_delay), what
         # estimate_clock_offset finds and ``camlidar evaluate`` compares
-        {} if clock_offset_s is None else {"clock_offset_ms": 1000.0 * clock_offset_s},
+        # (and its rolling shutter, which overlays of the truth apply)
+        ({} if clock_offset_s is None else {"clock_offset_ms": 1000.0 * clock_offset_s})
+        | ({"rolling_shutter_s": rolling_shutter_s} if rolling_shutter_s > 0.0 else {}),
         {},
     )
     return SimulatedDataset("scan-image", obs, truth, meta)
@@ -226,24 +232,31 @@ def simulate_spinning_lidar(
     image_delay: float = 0.0,
     deskewed: bool = False,
     yaw_rate_spread: float = 0.0,
+    rolling_shutter: float = 0.0,
 ) -> SimulatedDataset:
     """Simulate ``n_scans`` scan–image pairs; see the module docstring (``speed`` m/s along
     the lidar's x and ``yaw_rate`` rad/s, left positive: the car's motion through each
     sweep; ``camera_delay`` s: camera 1's image after camera 0's; ``speed_spread`` m/s,
     ``yaw_rate_spread`` rad/s, ``image_delay`` s, ``deskewed``: the stops' speeds and turn
-    rates, the camera clock, snapshot sweeps)."""
+    rates, the camera clock, snapshot sweeps; ``rolling_shutter`` s: the readout time of a
+    rolling shutter, row ``v`` of an ``H``-row image exposed ``v * rolling_shutter / H``
+    after the image's time)."""
     _check_options(scene, n_scans, cameras)
-    motion = (speed, yaw_rate, camera_delay, speed_spread, image_delay, yaw_rate_spread)
+    motion = (speed, yaw_rate, camera_delay, speed_spread, image_delay, yaw_rate_spread,
+              rolling_shutter)
     if not all(np.isfinite(v) for v in motion):
         raise InputFormatError("speed, yaw_rate, camera_delay, speed_spread, image_delay, "
-                               "yaw_rate_spread: expected finite, got "
+                               "yaw_rate_spread, rolling_shutter: expected finite, got "
                                f"{', '.join(str(v) for v in motion)}")
     if camera_delay != 0.0 and cameras < 2:
         raise InputFormatError("camera_delay: delays camera 1 of a rig; needs cameras=2")
     moving = speed != 0.0 or yaw_rate != 0.0 or speed_spread != 0.0 or yaw_rate_spread != 0.0
-    if not moving and (image_delay != 0.0 or deskewed):
-        raise InputFormatError("image_delay and deskewed need a moving car (speed, yaw_rate "
-                               "or their spreads)")
+    if not moving and (image_delay != 0.0 or deskewed or rolling_shutter != 0.0):
+        raise InputFormatError("image_delay, deskewed and rolling_shutter need a moving car "
+                               "(speed, yaw_rate or their spreads)")
+    if not 0.0 <= rolling_shutter <= 0.2:
+        raise InputFormatError(f"rolling_shutter: expected a readout time in 0..0.2 s, got "
+                               f"{rolling_shutter}")
     if speed_spread < 0.0 or yaw_rate_spread < 0.0:
         raise InputFormatError(f"speed_spread, yaw_rate_spread: expected >= 0, got "
                                f"{speed_spread}, {yaw_rate_spread}")
@@ -266,6 +279,11 @@ def simulate_spinning_lidar(
         else:
             cloud = rig.model.scan(rig.world, T_world_lidar, rng, stamp=stamp)
         light = np.r_[rng.normal(0, 0.5, 2), 1.0]
+        # the lidar's velocity at each camera's image: camera 1's camera_delay of planar
+        # motion (straight along the x of then, turned) turns it by yaw_rate * delay
+        turns = [w * (float(camera_delay) if c > 0 else 0.0) for c in range(len(rig.cams))]
+        twists = tuple(np.array([v * np.cos(a), -v * np.sin(a), 0.0, 0.0, 0.0, w])
+                       for a in turns)
         images = []
         for c, cam in enumerate(rig.cams):
             delay = float(camera_delay) if c > 0 else 0.0
@@ -276,6 +294,13 @@ def simulate_spinning_lidar(
             if delay != 0.0:
                 T_world_lidar_c = T_world_lidar_c @ _planar_motion(v, w, delay)
             T_world_cam = rig.T_world_cam(T_world_lidar_c, c)
+            if rolling_shutter != 0.0:
+                # each row from where the car is when that row is exposed, at the
+                # velocity the frame reports for this camera (constant over the readout)
+                rows = np.arange(cam.height) * (float(rolling_shutter) / cam.height)
+                T_world_cam = np.stack([rig.T_world_cam(T_world_lidar_c
+                                                        @ se3.se3_exp(dt * twists[c]), c)
+                                        for dt in rows])
             img, _ = render(
                 rig.world,
                 cam,
@@ -288,13 +313,8 @@ def simulate_spinning_lidar(
                 stamp=stamp + delay,
             )
             images.append(img)
-        # the lidar's velocity at each camera's image: camera 1's camera_delay of planar
-        # motion (straight along the x of then, turned) turns it by yaw_rate * delay
-        turns = [w * (float(camera_delay) if c > 0 else 0.0) for c in range(len(rig.cams))]
-        twists = tuple(np.array([v * np.cos(a), -v * np.sin(a), 0.0, 0.0, 0.0, w])
-                       for a in turns) if moving else None
         frames.append(ScanImageFrame(cloud, tuple(images), f"{k:04d}",
-                                     lidar_twist_at_image=twists))
+                                     lidar_twist_at_image=twists if moving else None))
     nominal = _nominal(rng, rig.T_cam0_lidar, init_error_cm, init_error_deg)
     meta = _meta(seed, scene, n_scans, cameras, lidar)
     if moving:
@@ -302,12 +322,13 @@ def simulate_spinning_lidar(
     if camera_delay != 0.0:
         meta.update(camera_delay=float(camera_delay))
     for key, value in (("speed_spread", speed_spread), ("yaw_rate_spread", yaw_rate_spread),
-                       ("image_delay", image_delay)):
+                       ("image_delay", image_delay), ("rolling_shutter", rolling_shutter)):
         if value != 0.0:
             meta[key] = float(value)
     if deskewed:
         meta.update(deskewed=True)
-    return _dataset(rig, frames, nominal, meta, float(image_delay) if moving else None)
+    return _dataset(rig, frames, nominal, meta, float(image_delay) if moving else None,
+                    float(rolling_shutter))
 
 
 def _planar_motion(speed: float, yaw_rate: float, dt: float) -> F64:
@@ -500,6 +521,8 @@ register_scenario(
                    "sweep's instant, stamped at that instant (a camera clock behind)"),
             Option("deskewed", bool, False, "a moving car's sweeps as snapshots (exactly "
                    "deskewed)"),
+            Option("rolling_shutter", float, 0.0, "rolling-shutter readout time, s: row v of "
+                   "H exposed v * this / H after the image's time (a moving car)"),
         ),
         simulate=simulate_spinning_lidar,
         quick={"n_scans": 6, "scene": "garage", "width": 414, "height": 125},
