@@ -72,6 +72,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"  clock offset: {clock[0]:+.2f}"
               + ("" if clock[1] is None else f" +- {clock[1]:.2f}")
               + " ms (camera stamp + offset = the lidar clock's time of the image)")
+    readout = result.rolling_shutter_s()
+    if readout > 0.0:
+        print(f"  rolling shutter: {1000.0 * readout:.1f} ms readout (each point at its "
+              "image row's time)")
     # A direction the data do not determine (held at the start, its variance inflated) is
     # explained in the result's note; methods that can tell a weak direction say how to fix it.
     note = result.diagnostics.get("note")

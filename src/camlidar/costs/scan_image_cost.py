@@ -48,6 +48,7 @@ from camlidar.costs.statistics import (
     silverman_bandwidth,
     smooth_histogram,
 )
+from camlidar.data.rolling_shutter import points_at_row_times
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
@@ -95,6 +96,9 @@ class PreparedPairs:
             when some frame lacks it.
         pair_motion: (n_pairs, 4, 4) a further motion of each pair's points before the
             candidate (:meth:`with_clock_offset`), or None (identity).
+        rolling_shutter_s: the readout time ``P`` was corrected for
+            (:meth:`with_rolling_shutter`), 0 for none.
+        P_global_shutter: (N, 3) the points before that correction, or None.
     """
 
     P: F32
@@ -110,6 +114,8 @@ class PreparedPairs:
     frames_without_lines: int = 0
     twist: F64 | None = None
     pair_motion: F64 | None = None
+    rolling_shutter_s: float = 0.0
+    P_global_shutter: F32 | None = None
 
     def with_intensity(self, obs: ScanImageObservations) -> PreparedPairs:
         """The same pairs with the reflectivity of ``obs``'s clouds (same frames and points,
@@ -145,6 +151,45 @@ class PreparedPairs:
             )
         motion = np.stack([se3.se3_exp(-float(offset_s) * xi) for xi in self.twist])
         return replace(self, pair_motion=motion)
+
+    def with_rolling_shutter(self, readout_s: float, T_rig_lidar: F64) -> PreparedPairs:
+        """The same pairs seen by rolling-shutter cameras (:mod:`camlidar.data.rolling_shutter`).
+
+        Each point moves into the lidar frame of the instant its image row was exposed,
+        ``row * readout_s / H`` after the image's time, with its pair's ``twist``; the rows
+        are where ``T_rig_lidar`` (and ``pair_motion``) project the points in the
+        undistorted image. Always from the uncorrected points, so calling it again at a
+        better estimate replaces the correction; ``readout_s = 0`` undoes it. Raises
+        InputFormatError when the pairs have no twists.
+        """
+        base = self.P if self.P_global_shutter is None else self.P_global_shutter
+        if readout_s == 0.0:
+            return replace(self, P=base, rolling_shutter_s=0.0, P_global_shutter=None)
+        if self.twist is None:
+            raise InputFormatError(
+                "a rolling shutter needs the lidar's motion at each image "
+                "(ScanImageFrame.lidar_twist_at_image)"
+            )
+        Tk = self.pair_transforms(T_rig_lidar)[0].astype(np.float64)
+        P64 = base.astype(np.float64)
+        out = np.empty_like(P64)
+        for k in range(self.n_pairs):
+            a, b = int(self.starts[k]), int(self.starts[k + 1])
+            R, t = Tk[k, :, :3], Tk[k, :, 3]
+            fy, cy = float(self.intr[k, 1]), float(self.intr[k, 3])
+
+            def rows_of(p: F64, R: F64 = R, t: F64 = t, fy: float = fy, cy: float = cy) -> F64:
+                # the camera's y and z written out: a skinny (N, 3) @ (3, 3) product is
+                # many times slower under a multi-threaded BLAS
+                y = R[1, 0] * p[:, 0] + R[1, 1] * p[:, 1] + R[1, 2] * p[:, 2] + t[1]
+                z = R[2, 0] * p[:, 0] + R[2, 1] * p[:, 1] + R[2, 2] * p[:, 2] + t[2]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    return np.where(z > float(pk.ZMIN), fy * y / z + cy, np.nan)
+
+            out[a:b] = points_at_row_times(P64[a:b], self.twist[k], rows_of,
+                                           self.grey[k].shape[0], readout_s)
+        return replace(self, P=out.astype(np.float32), rolling_shutter_s=float(readout_s),
+                       P_global_shutter=base)
 
     def pair_transforms(self, T_rig_lidar: F64) -> NDArray[np.float32]:
         """(M, 4, 4) candidates -> (M, n_pairs, 3, 4) float32 ``T_cam_lidar`` per pair

@@ -68,3 +68,12 @@ class CalibrationResult:
             return None
         sigma = number(self.diagnostics.get("clock_offset_sigma_ms"))
         return offset, sigma if sigma is not None and sigma > 0 else None
+
+    def rolling_shutter_s(self) -> float:
+        """The rolling-shutter readout time (s) the result's points were corrected for
+        (method option ``rolling_shutter_s``, or a simulated truth's), from the diagnostics
+        ``rolling_shutter_s``; 0 without one (a global shutter)."""
+        v = self.diagnostics.get("rolling_shutter_s")
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return 0.0
+        return float(v) if float(v) > 0 else 0.0

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from camlidar.data.rolling_shutter import points_at_row_times
 from camlidar.data.sensors import Image, PointCloud
 from camlidar.data.views import LaserView
 from camlidar.errors import InputFormatError, InsufficientDataError
@@ -216,20 +217,49 @@ class ScanImageObservations:
         """One view per (frame, camera): the image and the sweep's points in the lidar frame
         (at that camera's image time, :meth:`ScanImageFrame.points_for_camera`); with a
         ``result`` that estimated a clock offset (``CalibrationResult.clock_offset_ms``), at
-        the images' times on the lidar's clock (:meth:`at_clock_offset`)."""
+        the images' times on the lidar's clock (:meth:`at_clock_offset`); with one for a
+        rolling shutter (``CalibrationResult.rolling_shutter_s``), each point at the time
+        of the row the result's extrinsic puts it on."""
         clock = None if result is None else result.clock_offset_ms()
-        if clock is not None:
-            return self.at_clock_offset(clock[0] / 1000.0).laser_views()
+        obs = self if clock is None else self.at_clock_offset(clock[0] / 1000.0)
+        readout = 0.0 if result is None else result.rolling_shutter_s()
         views = []
-        for fr in self.frames:
-            for i, (img, cam) in enumerate(zip(fr.images, self.cameras, strict=False)):
+        for fr in obs.frames:
+            for i, (img, cam) in enumerate(zip(fr.images, obs.cameras, strict=False)):
+                P = fr.points_for_camera(i)
+                if readout > 0.0:
+                    P = obs._at_row_times(fr, i, P, result, readout)
                 views.append(
                     LaserView(
                         image=img,
                         camera=cam,
-                        P_sensor=fr.points_for_camera(i),
-                        sensor_frame=self.lidar_frame,
+                        P_sensor=P,
+                        sensor_frame=obs.lidar_frame,
                         label=f"{fr.label} {cam.frame}".strip(),
                     )
                 )
         return views
+
+    def _at_row_times(self, fr: ScanImageFrame, i: int, P: NDArray[np.float64], result: Any,
+                      readout: float) -> NDArray[np.float64]:
+        """Camera ``i``'s points of ``fr`` at their rows' times under ``result``'s extrinsic
+        (a rolling shutter of ``readout`` s; :mod:`camlidar.data.rolling_shutter`)."""
+        if fr.lidar_twist_at_image is None:
+            raise InputFormatError(
+                f"scan-image frame {fr.label!r}: a rolling shutter needs the lidar's motion "
+                "at each image (read the data as for the calibration: with --odometry-topic "
+                "/ --world-frame)"
+            )
+        cam = self.cameras[i]
+        T = result.get(cam.frame, self.lidar_frame).T
+
+        def rows_of(p: NDArray[np.float64]) -> NDArray[np.float64]:
+            Pc = se3.transform_points(T, p)
+            v = np.full(p.shape[0], np.nan)
+            front = Pc[:, 2] > 0.1
+            if front.any():
+                v[front] = np.asarray(cam.project(Pc[front]), dtype=np.float64)[:, 1]
+            return v
+
+        return points_at_row_times(P, fr.lidar_twist_at_image[i], rows_of, int(cam.height),
+                                   readout)

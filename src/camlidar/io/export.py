@@ -22,7 +22,8 @@ Each output states that direction in a comment or a field, with the frame names.
   ``timeshift_cam_imu``) when the transform links a camera and the lidar.
 * ``kitti``: ``Tr_velo_to_cam: r11 r12 r13 tx r21 ... tz``, the top 3x4 block row-major, with
   ``x_cam = Tr_velo_to_cam @ x_velo``: KITTI's "velo to cam" reads from-to, the same matrix.
-* ``json``: everything, for scripts (with ``clock_offset_s`` and its sigma when estimated).
+* ``json``: everything, for scripts (with ``clock_offset_s`` and its sigma when estimated,
+  and ``rolling_shutter_s`` when the result assumed one).
 
 Floats are written with ``repr``: the shortest text that reads back to the same double, so
 the matrix rebuilt from any of these outputs matches the result to rounding of the Euler or
@@ -210,6 +211,11 @@ def _json(e: Extrinsic, result: CalibrationResult) -> str:
         doc["clock_offset_sigma_s"] = clock[1]
         doc["clock_offset_convention"] = ("an image stamped s by the camera was taken at "
                                           "lidar time s + clock_offset_s")
+    readout = result.rolling_shutter_s()
+    if readout > 0.0:  # what the estimate assumed of the cameras, not estimated
+        doc["rolling_shutter_s"] = readout
+        doc["rolling_shutter_convention"] = ("row v of an H-row image exposed v * "
+                                             "rolling_shutter_s / H after the image's time")
     return json.dumps(doc, indent=2) + "\n"
 
 

@@ -46,6 +46,9 @@ def _scan_image(obs: Any, config: Mapping[str, Any], result: CalibrationResult) 
     T_hat = result.get(obs.rig_frame, obs.lidar_frame).T
     pairs = prepare_pairs(obs, T_hat, fov_margin_deg=float(config["fov_margin_deg"]),
                           vertical_edges=bool(config["vertical_edges"]))
+    readout = result.rolling_shutter_s()
+    if readout > 0.0:  # the points at their rows' times, as the method's last search had them
+        pairs = pairs.with_rolling_shutter(readout, T_hat)
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
     mask = visibility_mask(pairs, T_hat) if config["visibility"] else None
     cost = make_cost(result.method, pairs, config, levels[-1], mask)
@@ -57,7 +60,8 @@ def _scan_image(obs: Any, config: Mapping[str, Any], result: CalibrationResult) 
         lambda T: np.asarray(cost(_batch(T)), dtype=np.float64),
         f"the statistic at the finest blur level ({levels[-1]} px) over "
         f"{pairs.n_pairs} scan-image pairs"
-        + ("" if offset is None else f", at the clock offset {1000 * offset:+.2f} ms"),
+        + ("" if offset is None else f", at the clock offset {1000 * offset:+.2f} ms")
+        + ("" if readout == 0.0 else f", a rolling shutter of {1000 * readout:.1f} ms"),
     )
 
 

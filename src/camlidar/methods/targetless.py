@@ -25,7 +25,10 @@ Pipeline, all on ``T_rig_lidar`` (rig = first camera):
 With ``estimate_clock_offset`` (histogram statistics; data that carry the lidar's velocity at
 each image) a camera–lidar clock offset is estimated after the local stage, as the peak of
 the statistic's profile over offsets, and its uncertainty joins the pose's
-(:mod:`camlidar.methods.targetless_clock`).
+(:mod:`camlidar.methods.targetless_clock`). With ``rolling_shutter_s`` (a rolling shutter's
+readout time, from the camera's datasheet; data with the lidar's velocity) each point is
+taken at the time its image row was exposed (:mod:`camlidar.data.rolling_shutter`), the rows
+where the start, the global stage's result and the estimate put the points.
 
 The histogram statistics compare reflectivity with the image's *local contrast*
 (``contrast_px``, :func:`camlidar.costs.scan_image_cost.local_contrast`), not its raw grey
@@ -67,6 +70,7 @@ from camlidar.costs.scan_image_cost import (
 )
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
+from camlidar.data.rolling_shutter import readout_option
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import (
     CalibrationError,
@@ -142,6 +146,9 @@ DEFAULTS: dict[str, Any] = {
     # re-run the whole method without each frame in turn (n more runs): the spread of those
     # estimates is the scene-level uncertainty the CRLB cannot see (diagnostics and covariance)
     "frame_jackknife": False,
+    # the cameras' rolling-shutter readout time, s (0: global shutter): row v of an H-row
+    # image exposed v * readout / H after the image's time; needs the lidar's velocity
+    "rolling_shutter_s": 0.0,
 }
 # The reflectivity-contrast statistics have a sharp optimum and no useful coarse level (blur
 # brings the region bias back, see ``local_contrast``): one light blur, then none, with
@@ -646,6 +653,7 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option clock_offset_bound_s: expected 0 < seconds <= 1, got {clock_bound!r}"
         )
+    readout = readout_option(config.get("rolling_shutter_s", 0.0))
     T_start, start_src = _start(obs, initial)
     if not isinstance(config.get("reflectivity_contrast", False), bool):
         raise InputFormatError(
@@ -662,6 +670,16 @@ def calibrate_scan_image(
         vertical_edges=bool(config["vertical_edges"]),
         cache=prep_cache,
     )
+    if readout > 0.0:
+        if pairs.twist is None:
+            raise InputFormatError(
+                "rolling_shutter_s: the data do not carry the lidar's motion at each image; "
+                "read a ROS bag with --odometry-topic (or --world-frame), or simulate with "
+                "speed/yaw_rate"
+            )
+        # each point at its row's time, the rows where the start projects them; taken
+        # again at the global stage's result and at the estimate
+        pairs = pairs.with_rolling_shutter(readout, T_start)
     # The global stage's coarse searches keep the raw reflectivity: its region-scale
     # dependence on the image widens the basin (KITTI drive 0005: one start of ten reaches
     # the right basin only so), while the candidates are scored, polished and refined on
@@ -897,6 +915,9 @@ def calibrate_scan_image(
                           f"{statistic} search (rough guess)")
     assert best is not None
     T = best[1]
+    if readout > 0.0:
+        pairs = pairs.with_rolling_shutter(readout, T)
+        cost_cache.clear()
     # Local stage on the finest level.
     raw_cost = raw_cost_at(levels[-1], T)
     cost = _bounded(raw_cost, T_start, max_m, max_rad)
@@ -941,6 +962,27 @@ def calibrate_scan_image(
         evals += clock.evaluations
         T = clock.T
         cost = _bounded(clock.cost, T_start, max_m, max_rad)
+    if readout > 0.0:
+        # The rows were taken at the global stage's result; at the estimate (and its clock
+        # offset) they moved a little. Take them there and polish with the final search's
+        # steps; the clock offset stays (a pixel's worth of readout is far below its sigma).
+        at = pairs if clock is None else pairs.with_clock_offset(clock.offset_s)
+        pairs = at.with_rolling_shutter(readout, T)
+        if clock is not None:
+            pairs = dataclasses.replace(pairs, pair_motion=None)
+        cost_cache.clear()
+        raw_cost = raw_cost_at(levels[-1], T)
+        cost = _bounded(raw_cost, T_start, max_m, max_rad)
+        if clock is not None:
+            assert isinstance(raw_cost, HistogramCost)
+            raw_cost(T[None])  # fixes the bandwidth, as for the offset's profile
+            cost = _bounded(raw_cost.with_clock_offset(clock.offset_s), T_start, max_m,
+                            max_rad)
+        if final_step > 0:
+            fchart = PoseChart(T)
+            fine = compass_search(cost, fchart, start_step=0.5, min_step=final_step)
+            evals += fine.evaluations
+            T = fchart.transform(fine.s)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
@@ -1034,6 +1076,10 @@ def calibrate_scan_image(
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
+    if readout > 0.0:
+        # what the points were corrected for: the overlay, the report and the cost slices
+        # apply it again (CalibrationResult.rolling_shutter_s)
+        diag["rolling_shutter_s"] = readout
     if clock is not None and motion_spread is not None:
         # camera stamp + offset = the lidar clock's time of the image
         diag["clock_offset_ms"] = round(1000.0 * clock.offset_s, 3)
