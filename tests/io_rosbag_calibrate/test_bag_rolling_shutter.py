@@ -1,0 +1,40 @@
+"""A rolling-shutter camera in a ROS bag: the command deskews each sweep with the base's
+odometry, takes the lidar's velocity from it, and with ``rolling_shutter_s`` takes each point
+at the time its image row was exposed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bag_calibrate_support import CLOUD, ODOM, cam_topics, spaced_stops, write_moving_bag
+
+from camlidar.cli.main import main
+from camlidar.geometry import se3
+from camlidar.io.calibration_file import load_result
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+
+def test_a_rolling_shutter_from_a_bag(tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    # The whole path: a drive at 2-8 m/s (each stop its own speed), the sweeps in firing
+    # order with Velodyne's time field, the base's odometry, every image read out over 30
+    # ms from its top row (the simulator's rolling_shutter). Measured: the pose within
+    # (0.60, 0.13, 0.07) cm / 0.029 deg of the truth; taken as a global shutter, the
+    # benchmark's streets end 8-12 cm off, along the optical axis (benches/rolling_shutter.py).
+    ds = simulate_spinning_lidar(0, scene="street", n_scans=10, width=414, height=125,
+                                 speed=5.0, speed_spread=3.0, yaw_rate=0.0,
+                                 rolling_shutter=0.03)
+    speeds = [f.lidar_twist_at_image[0][0] for f in ds.observations.frames]
+    bag = write_moving_bag(tmp_path / "run", spaced_stops(ds.observations), speeds=speeds,
+                           yaw_rate=0.0)
+    out = tmp_path / "r.yaml"
+    assert main(["calibrate", "mi", str(bag), "rolling_shutter_s=0.03",
+                 "--camera-topic", cam_topics(0)[0], "--lidar-topic", CLOUD,
+                 "--odometry-topic", ODOM, "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "rolling shutter: 30.0 ms readout" in printed
+    res = load_result(out)
+    err = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
+    assert np.linalg.norm(err[:3]) < 0.01 and np.degrees(np.linalg.norm(err[3:])) < 0.05
