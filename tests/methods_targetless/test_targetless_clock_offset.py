@@ -5,14 +5,13 @@ than its stamp says."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from numpy.typing import NDArray
+from targetless_support import mi_from_truth
 
 from camlidar.cli.main import main
 from camlidar.costs.scan_image_cost import HistogramCost, prepare_pairs
@@ -38,16 +37,6 @@ def _street(image_delay: float, speed_spread: float = 3.0, noise: bool = True,
                                    image_delay=image_delay, **noise_kw, **kw)
 
 
-def _run(ds: SimulatedDataset, **options: Any) -> tuple[NDArray[np.float64], dict[str, Any]]:
-    """`mi` from the truth without the global stage: (rho cm, phi deg) error, diagnostics."""
-    m = get_method("mi")
-    cfg = resolve_config(m, {"global_search": False, **options})
-    T_true = ds.truth.primary.T
-    res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
-    xi = se3.se3_log(res.primary.T @ se3.inverse(T_true))
-    return np.r_[xi[:3] * 100, np.degrees(xi[3:])], dict(res.diagnostics)
-
-
 @pytest.fixture(scope="module")
 def late_camera() -> SimulatedDataset:
     # 10 stops at 2-8 m/s, the camera clock 30 ms behind: 6-24 cm further along than stamped
@@ -60,9 +49,9 @@ def test_the_offset_is_found_and_the_pose_comes_back(late_camera: SimulatedDatas
     # measured: without the offset the pose slides 14.2 cm along the optical axis (the mean
     # speed times 30 ms); with it the offset is 28.82 +- 2.52 ms (CRLB 1.86 ms) and the pose
     # within 0.41 cm / 0.020 deg, the optical axis's sigma 11.8 mm instead of 3.5 mm
-    plain, _ = _run(late_camera)
+    plain, _ = mi_from_truth(late_camera)
     assert plain[2] < -10.0
-    err, diag = _run(late_camera, estimate_clock_offset=True)
+    err, diag = mi_from_truth(late_camera, estimate_clock_offset=True)
     offset, sigma = diag["clock_offset_ms"], diag["clock_offset_sigma_ms"]
     assert abs(offset - 30.0) < max(3.0 * sigma, 1.0) and 0.5 < sigma < 6.0
     assert np.all(np.abs(err[:3]) < 1.0) and np.all(np.abs(err[3:]) < 0.04)
@@ -122,7 +111,7 @@ def test_the_command_prints_the_offset_of_a_written_dataset(
 def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:
     # measured noise-free: 30.15 ms (sigma 1.3 ms) and the pose within 0.39 cm / 0.016 deg,
     # the statistic's own noise-free offset on this street at 414 x 125
-    err, diag = _run(_street(0.03, noise=False), estimate_clock_offset=True)
+    err, diag = mi_from_truth(_street(0.03, noise=False), estimate_clock_offset=True)
     assert abs(diag["clock_offset_ms"] - 30.0) < 1.0
     assert np.all(np.abs(err[:3]) < 0.6) and np.all(np.abs(err[3:]) < 0.03)
 
@@ -131,7 +120,8 @@ def test_the_frame_jackknife_adds_the_frames_spread_of_the_offset() -> None:
     # six stops, from the truth: each leave-one-out run estimates its own offset; their
     # spread joins the model's sigma (as the pose's jackknife covariance joins the CRLB's).
     # Measured: 29.81 ms; the six 28.39-30.36 ms, a jackknife of 1.38 ms; sigma 2.65 ms
-    _, diag = _run(_street(0.03, n_scans=6), estimate_clock_offset=True, frame_jackknife=True)
+    _, diag = mi_from_truth(_street(0.03, n_scans=6), estimate_clock_offset=True,
+                            frame_jackknife=True)
     jk = diag["frame_jackknife"]
     offsets = np.array(jk["clock_offsets_ms"])
     assert offsets.shape == (6,) and np.all(np.abs(offsets - 30.0) < 10.0)
@@ -146,14 +136,14 @@ def test_a_constant_speed_cannot_tell_the_offset_from_the_mount() -> None:
     # the search, naming the spreads
     ds = _street(0.03, speed_spread=0.0, n_scans=3, yaw_rate=0.1)
     with pytest.raises(DegenerateConfigurationError, match="moves alike at every image"):
-        _run(ds, estimate_clock_offset=True)
+        mi_from_truth(ds, estimate_clock_offset=True)
 
 
 def test_data_without_the_lidar_s_motion_are_refused() -> None:
     still = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63)
     assert still.observations.frames[0].lidar_twist_at_image is None
     with pytest.raises(InputFormatError, match="do not carry the lidar's motion"):
-        _run(still, estimate_clock_offset=True)
+        mi_from_truth(still, estimate_clock_offset=True)
     # nor can a result's offset be drawn into such data (read without the poses)
     with pytest.raises(InputFormatError, match="a clock offset needs the lidar's motion"):
         still.observations.at_clock_offset(0.01)
@@ -161,7 +151,8 @@ def test_data_without_the_lidar_s_motion_are_refused() -> None:
 
 def test_an_offset_beyond_the_bound_is_reported_not_clipped() -> None:
     with pytest.raises(CalibrationError, match=r"highest at the search bound \(\+20 ms\)"):
-        _run(_street(0.06, n_scans=6), estimate_clock_offset=True, clock_offset_bound_s=0.02)
+        mi_from_truth(_street(0.06, n_scans=6), estimate_clock_offset=True,
+                      clock_offset_bound_s=0.02)
 
 
 @pytest.mark.parametrize("options, match", [
@@ -173,7 +164,7 @@ def test_bad_options(options: dict[str, Any], match: str) -> None:
     ds = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63,
                                  speed=3.0, speed_spread=1.0, deskewed=True)
     with pytest.raises(InputFormatError, match=match):
-        _run(ds, **options)
+        mi_from_truth(ds, **options)
 
 
 def test_edge_has_no_clock_offset_option() -> None:

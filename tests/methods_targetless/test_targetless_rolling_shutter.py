@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from numpy.typing import NDArray
+from targetless_support import mi_from_truth
 
 from camlidar.cli.main import main
 from camlidar.costs.scan_image_cost import prepare_pairs
@@ -20,7 +20,6 @@ from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.io.calibration_file import load_result, save_result
 from camlidar.io.dataset import load_dataset, write_dataset
-from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.camera_sim import render
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.scene import street_scene
@@ -39,16 +38,6 @@ def _street(noise: bool = True, image_delay: float = 0.0, n_scans: int = 10
                                    image_delay=image_delay, **noise_kw)
 
 
-def _run(ds: SimulatedDataset, **options: Any) -> tuple[NDArray[np.float64], dict[str, Any]]:
-    """`mi` from the truth without the global stage: (rho cm, phi deg) error, diagnostics."""
-    m = get_method("mi")
-    cfg = resolve_config(m, {"global_search": False, **options})
-    T_true = ds.truth.primary.T
-    res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
-    xi = se3.se3_log(res.primary.T @ se3.inverse(T_true))
-    return np.r_[xi[:3] * 100, np.degrees(xi[3:])], dict(res.diagnostics)
-
-
 @pytest.fixture(scope="module")
 def rolling() -> SimulatedDataset:
     return _street()
@@ -57,9 +46,9 @@ def rolling() -> SimulatedDataset:
 def test_the_readout_brings_the_pose_back(rolling: SimulatedDataset) -> None:
     # measured: as a global shutter the pose slides 8.9 cm along the optical axis (the rows'
     # mean delay, 15 ms, times 2-8 m/s); with the readout 0.07 cm / 0.008 deg off
-    plain, _ = _run(rolling)
+    plain, _ = mi_from_truth(rolling)
     assert plain[2] < -5.0
-    err, diag = _run(rolling, rolling_shutter_s=READOUT)
+    err, diag = mi_from_truth(rolling, rolling_shutter_s=READOUT)
     assert np.all(np.abs(err[:3]) < 0.5) and np.all(np.abs(err[3:]) < 0.03)
     assert diag["rolling_shutter_s"] == READOUT
 
@@ -67,7 +56,7 @@ def test_the_readout_brings_the_pose_back(rolling: SimulatedDataset) -> None:
 def test_noise_free_the_readout_leaves_the_statistic_s_own_bias() -> None:
     # measured: 0.20 cm along the optical axis, 0.006 deg (the statistic's noise-free bias
     # at 414 x 125); as a global shutter 10.1 cm / 0.07 deg
-    err, _ = _run(_street(noise=False), rolling_shutter_s=READOUT)
+    err, _ = mi_from_truth(_street(noise=False), rolling_shutter_s=READOUT)
     assert np.all(np.abs(err[:3]) < 0.4) and np.all(np.abs(err[3:]) < 0.02)
 
 
@@ -76,9 +65,9 @@ def test_with_a_clock_offset_each_is_told_apart() -> None:
     # (measured 38.2 ms for 20 ms behind plus 15 ms of mean row delay); with the readout
     # given, the offset is the clock's own (measured 20.4 +- 0.8 ms, the pose 0.44 cm off)
     ds = _street(image_delay=0.02)
-    _, alone = _run(ds, estimate_clock_offset=True)
+    _, alone = mi_from_truth(ds, estimate_clock_offset=True)
     assert alone["clock_offset_ms"] > 30.0
-    err, diag = _run(ds, estimate_clock_offset=True, rolling_shutter_s=READOUT)
+    err, diag = mi_from_truth(ds, estimate_clock_offset=True, rolling_shutter_s=READOUT)
     offset, sigma = diag["clock_offset_ms"], diag["clock_offset_sigma_ms"]
     assert abs(offset - 20.0) < max(3.0 * sigma, 1.0) and sigma < 4.0
     assert np.all(np.abs(err[:3]) < 1.0) and np.all(np.abs(err[3:]) < 0.04)
@@ -138,7 +127,7 @@ def test_data_without_the_lidar_s_motion_are_refused(tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     still = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63)
     with pytest.raises(InputFormatError, match="do not carry the lidar's motion"):
-        _run(still, rolling_shutter_s=READOUT)
+        mi_from_truth(still, rolling_shutter_s=READOUT)
     truth = dataclasses.replace(still.truth, diagnostics={"rolling_shutter_s": READOUT})
     with pytest.raises(InputFormatError, match="a rolling shutter needs the lidar's motion"):
         still.observations.laser_views(truth)

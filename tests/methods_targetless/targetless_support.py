@@ -1,0 +1,26 @@
+"""Helpers shared by the targetless tests (imported by name: pytest puts this folder on the
+path, as for the bag tests' support module)."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from camlidar.geometry import se3
+from camlidar.methods.registry import get_method, resolve_config
+from camlidar.sim.registry import SimulatedDataset
+
+
+def mi_from_truth(ds: SimulatedDataset, **options: Any
+                  ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+    """`mi` started at the truth without the global stage (the local peak): the (rho cm,
+    phi deg) error against the truth and the result's diagnostics."""
+    m = get_method("mi")
+    cfg = resolve_config(m, {"global_search": False, **options})
+    T_true = ds.truth.primary.T
+    res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
+    xi = se3.se3_log(res.primary.T @ se3.inverse(T_true))
+    return np.r_[xi[:3] * 100, np.degrees(xi[3:])], dict(res.diagnostics)
