@@ -22,7 +22,8 @@ def test_a_rolling_shutter_from_a_bag(tmp_path: Path,
     # order with Velodyne's time field, the base's odometry, every image read out over 30
     # ms from its top row (the simulator's rolling_shutter). Measured: the pose within
     # (0.60, 0.13, 0.07) cm / 0.029 deg of the truth; taken as a global shutter, the
-    # benchmark's streets end 8-12 cm off, along the optical axis (benches/rolling_shutter.py).
+    # benchmark's streets end 8-13 cm off, mostly along the optical axis
+    # (benches/rolling_shutter.py).
     ds = simulate_spinning_lidar(0, scene="street", n_scans=10, width=414, height=125,
                                  speed=5.0, speed_spread=3.0, yaw_rate=0.0,
                                  rolling_shutter=0.03)

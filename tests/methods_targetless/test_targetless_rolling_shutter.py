@@ -54,7 +54,7 @@ def test_the_readout_brings_the_pose_back(rolling: SimulatedDataset) -> None:
 
 
 def test_noise_free_the_readout_leaves_the_statistic_s_own_bias() -> None:
-    # measured: 0.20 cm along the optical axis, 0.006 deg (the statistic's noise-free bias
+    # measured: 0.23 cm along the optical axis, 0.006 deg (the statistic's noise-free bias
     # at 414 x 125); as a global shutter 10.1 cm / 0.07 deg
     err, _ = mi_from_truth(_street(noise=False), rolling_shutter_s=READOUT)
     assert np.all(np.abs(err[:3]) < 0.4) and np.all(np.abs(err[3:]) < 0.02)
@@ -63,7 +63,7 @@ def test_noise_free_the_readout_leaves_the_statistic_s_own_bias() -> None:
 def test_with_a_clock_offset_each_is_told_apart() -> None:
     # The rows' mean delay looks like a clock offset: estimated alone the offset takes it
     # (measured 38.2 ms for 20 ms behind plus 15 ms of mean row delay); with the readout
-    # given, the offset is the clock's own (measured 20.4 +- 0.8 ms, the pose 0.44 cm off)
+    # given, the offset is the clock's own (measured 20.4 +- 0.8 ms, the pose 0.41 cm off)
     ds = _street(image_delay=0.02)
     _, alone = mi_from_truth(ds, estimate_clock_offset=True)
     assert alone["clock_offset_ms"] > 30.0
