@@ -123,6 +123,32 @@ def test_a_second_correction_replaces_the_first(rolling: SimulatedDataset) -> No
     np.testing.assert_array_equal(once.with_rolling_shutter(0.0, T).P, pairs.P)
 
 
+def test_the_rows_are_the_sensor_s_own_through_its_distortion(rolling: SimulatedDataset
+                                                               ) -> None:
+    # The method matches undistorted images, but a rolling shutter reads the sensor's rows:
+    # with a distorted camera its pairs and the overlay's views still time each point alike,
+    # and differently from the undistorted image's rows
+    obs = rolling.observations
+    cam = obs.cameras[0]
+    bent = PinholeCamera(cam.K, np.array([-0.25, 0.08, 0.0, 0.0]), cam.width, cam.height,
+                         cam.frame)
+    obs = dataclasses.replace(obs, cameras=(bent,))
+    T = rolling.truth.primary.T
+    truth = dataclasses.replace(rolling.truth, diagnostics={"rolling_shutter_s": READOUT})
+    pairs = prepare_pairs(obs, T)
+    rolled = pairs.with_rolling_shutter(READOUT, T)
+    undistorted = dataclasses.replace(pairs, cameras=()).with_rolling_shutter(READOUT, T)
+    k = 2
+    a, b = int(pairs.starts[k]), int(pairs.starts[k + 1])
+    view = obs.laser_views(truth)[k].P_sensor
+    idx = {tuple(np.round(p, 4)): i
+           for i, p in enumerate(obs.frames[k].points_for_camera(0).astype(np.float32))}
+    pick = [idx[tuple(np.round(p, 4))] for p in pairs.P[a:b][:500]]
+    np.testing.assert_allclose(rolled.P[a:b][:500], view[pick], atol=2e-5)
+    apart = np.linalg.norm(rolled.P[a:b] - undistorted.P[a:b], axis=1)
+    assert apart.max() > 5e-3  # measured 1.3 cm: k1 = -0.25 moves corner rows by ~10 px
+
+
 def test_data_without_the_lidar_s_motion_are_refused(tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     still = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63)

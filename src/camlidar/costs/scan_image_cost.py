@@ -48,7 +48,7 @@ from camlidar.costs.statistics import (
     silverman_bandwidth,
     smooth_histogram,
 )
-from camlidar.data.rolling_shutter import points_at_row_times
+from camlidar.data.rolling_shutter import camera_rows, points_at_row_times
 from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
@@ -99,6 +99,8 @@ class PreparedPairs:
         rolling_shutter_s: the readout time ``P`` was corrected for
             (:meth:`with_rolling_shutter`), 0 for none.
         P_global_shutter: (N, 3) the points before that correction, or None.
+        cameras: the camera models (by ``pair_camera``) the images were taken with, before
+            any undistortion: a rolling shutter's rows are theirs; () when not known.
     """
 
     P: F32
@@ -116,6 +118,7 @@ class PreparedPairs:
     pair_motion: F64 | None = None
     rolling_shutter_s: float = 0.0
     P_global_shutter: F32 | None = None
+    cameras: tuple[Any, ...] = ()
 
     def with_intensity(self, obs: ScanImageObservations) -> PreparedPairs:
         """The same pairs with the reflectivity of ``obs``'s clouds (same frames and points,
@@ -157,10 +160,11 @@ class PreparedPairs:
 
         Each point moves into the lidar frame of the instant its image row was exposed,
         ``row * readout_s / H`` after the image's time, with its pair's ``twist``; the rows
-        are where ``T_rig_lidar`` (and ``pair_motion``) project the points in the
-        undistorted image. Always from the uncorrected points, so calling it again at a
-        better estimate replaces the correction; ``readout_s = 0`` undoes it. Raises
-        InputFormatError when the pairs have no twists.
+        are where ``T_rig_lidar`` (and ``pair_motion``) project the points through the
+        camera's own model (``cameras``: the sensor's rows, distortion included; without
+        models, the undistorted image's). Always from the uncorrected points, so calling it
+        again at a better estimate replaces the correction; ``readout_s = 0`` undoes it.
+        Raises InputFormatError when the pairs have no twists.
         """
         base = self.P if self.P_global_shutter is None else self.P_global_shutter
         if readout_s == 0.0:
@@ -175,19 +179,11 @@ class PreparedPairs:
         out = np.empty_like(P64)
         for k in range(self.n_pairs):
             a, b = int(self.starts[k]), int(self.starts[k + 1])
-            R, t = Tk[k, :, :3], Tk[k, :, 3]
-            fy, cy = float(self.intr[k, 1]), float(self.intr[k, 3])
-
-            def rows_of(p: F64, R: F64 = R, t: F64 = t, fy: float = fy, cy: float = cy) -> F64:
-                # the camera's y and z written out: a skinny (N, 3) @ (3, 3) product is
-                # many times slower under a multi-threaded BLAS
-                y = R[1, 0] * p[:, 0] + R[1, 1] * p[:, 1] + R[1, 2] * p[:, 2] + t[1]
-                z = R[2, 0] * p[:, 0] + R[2, 1] * p[:, 1] + R[2, 2] * p[:, 2] + t[2]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    return np.where(z > float(pk.ZMIN), fy * y / z + cy, np.nan)
-
-            out[a:b] = points_at_row_times(P64[a:b], self.twist[k], rows_of,
-                                           self.grey[k].shape[0], readout_s)
+            cam = self.cameras[int(self.pair_camera[k])] if self.cameras else None
+            rows_of = partial(_camera_rows, Tk[k], self.intr[k], cam)
+            height = int(cam.height) if cam is not None else self.grey[k].shape[0]
+            out[a:b] = points_at_row_times(P64[a:b], self.twist[k], rows_of, height,
+                                           readout_s)
         return replace(self, P=out.astype(np.float32), rolling_shutter_s=float(readout_s),
                        P_global_shutter=base)
 
@@ -201,6 +197,19 @@ class PreparedPairs:
         if self.pair_motion is not None:
             Tc = np.matmul(Tc, self.pair_motion[None])
         return np.ascontiguousarray(Tc, dtype=np.float32)
+
+
+def _camera_rows(T_cam_lidar: NDArray[Any], intr: NDArray[Any], cam: Any, p: F64) -> F64:
+    """(N, 3) lidar points -> (N,) image rows under the (3, 4) ``T_cam_lidar``: through the
+    camera model ``cam`` (:func:`~camlidar.data.rolling_shutter.camera_rows`), or the pinhole
+    ``intr`` (fx, fy, cx, cy) of the undistorted image without one."""
+    if cam is not None:
+        return camera_rows(T_cam_lidar, cam, p)
+    T = np.asarray(T_cam_lidar, dtype=np.float64)
+    y = T[1, 0] * p[:, 0] + T[1, 1] * p[:, 1] + T[1, 2] * p[:, 2] + T[1, 3]
+    z = T[2, 0] * p[:, 0] + T[2, 1] * p[:, 1] + T[2, 2] * p[:, 2] + T[2, 3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(z > float(pk.ZMIN), float(intr[1]) * y / z + float(intr[3]), np.nan)
 
 
 def _pinhole_image(cam: object, grey: F32) -> tuple[F32, F64]:
@@ -585,6 +594,7 @@ def prepare_pairs(
         source=np.concatenate(srcs).astype(np.int64),
         frames_without_lines=without_lines,
         twist=None if twists is None else np.stack(twists),
+        cameras=tuple(obs.cameras),
     )
 
 

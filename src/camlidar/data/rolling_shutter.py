@@ -13,19 +13,22 @@ worth of ``readout_s / H``).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from camlidar.errors import InputFormatError
 
-__all__ = ["MAX_READOUT_S", "move_by_twist", "points_at_row_times", "readout_option",
-           "row_delays"]
+__all__ = ["MAX_READOUT_S", "camera_rows", "move_by_twist", "points_at_row_times",
+           "readout_option", "row_delays"]
 
 F64 = NDArray[np.float64]
 
 # Readout times of real rolling shutters are 5-60 ms; a value above this is a unit mistake.
 MAX_READOUT_S = 0.2
+# Points nearer the camera plane than this (m) have no row (the kernels' ZMIN).
+_Z_MIN = 0.1
 # Fixed-point passes of the row times (points_at_row_times). Each pass shrinks a row's
 # error by the rows the point moves over one row's time: at 8 m/s, 4 m ahead, 40 ms over
 # 375 rows about 0.02, so five passes leave < 1e-7 px of the first guess's ~8 px.
@@ -44,8 +47,27 @@ def readout_option(value: object, name: str = "rolling_shutter_s") -> float:
     s = float(value)
     if not 0.0 <= s <= MAX_READOUT_S:
         raise InputFormatError(f"option {name}: expected 0 <= seconds <= {MAX_READOUT_S} "
-                               f"(a rolling shutter's readout, first row to last), got {value!r}")
+                               "(a rolling shutter's readout: H rows times the line delay), "
+                               f"got {value!r}")
     return s
+
+
+def camera_rows(T_cam_lidar: ArrayLike, camera: Any, P: F64) -> F64:
+    """(N, 3) lidar points -> (N,) rows of the image of ``camera`` (a model of
+    :mod:`camlidar.geometry.camera`, distortion included: the sensor's own rows) under the
+    (3, 4) or (4, 4) ``T_cam_lidar``; NaN for points not in front of the camera."""
+    T = np.asarray(T_cam_lidar, dtype=np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    # written out: a skinny (N, 3) @ (3, 3) product is many times slower under a
+    # multi-threaded BLAS
+    x, y, z = (R[i, 0] * P[:, 0] + R[i, 1] * P[:, 1] + R[i, 2] * P[:, 2] + t[i]
+               for i in range(3))
+    front = z > _Z_MIN
+    v = np.full(P.shape[0], np.nan)
+    if front.any():
+        Pc = np.column_stack([x[front], y[front], z[front]])
+        v[front] = np.asarray(camera.project(Pc), dtype=np.float64)[:, 1]
+    return v
 
 
 def row_delays(v: ArrayLike, height: int, readout_s: float) -> F64:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from camlidar.data.rolling_shutter import points_at_row_times
+from camlidar.data.rolling_shutter import camera_rows, points_at_row_times
 from camlidar.data.sensors import Image, PointCloud
 from camlidar.data.views import LaserView
 from camlidar.errors import InputFormatError, InsufficientDataError
@@ -252,14 +253,5 @@ class ScanImageObservations:
             )
         cam = self.cameras[i]
         T = result.get(cam.frame, self.lidar_frame).T
-
-        def rows_of(p: NDArray[np.float64]) -> NDArray[np.float64]:
-            Pc = se3.transform_points(T, p)
-            v = np.full(p.shape[0], np.nan)
-            front = Pc[:, 2] > 0.1
-            if front.any():
-                v[front] = np.asarray(cam.project(Pc[front]), dtype=np.float64)[:, 1]
-            return v
-
-        return points_at_row_times(P, fr.lidar_twist_at_image[i], rows_of, int(cam.height),
-                                   readout)
+        return points_at_row_times(P, fr.lidar_twist_at_image[i],
+                                   partial(camera_rows, T, cam), int(cam.height), readout)
