@@ -53,6 +53,18 @@ def test_the_readout_brings_the_pose_back(rolling: SimulatedDataset) -> None:
     assert diag["rolling_shutter_s"] == READOUT
 
 
+def test_a_stereo_rig_takes_each_camera_s_rows() -> None:
+    # both cameras read out alike, each pair's points at its own camera's rows; measured:
+    # 10.7 cm along the optical axis as global shutters, 0.06 cm / 0.002 deg with the readout
+    rig = simulate_spinning_lidar(0, scene="street", n_scans=6, cameras=2, width=414,
+                                  height=125, speed=5.0, speed_spread=3.0,
+                                  yaw_rate_spread=0.2, deskewed=True, rolling_shutter=READOUT)
+    plain, _ = mi_from_truth(rig)
+    assert plain[2] < -5.0
+    err, _ = mi_from_truth(rig, rolling_shutter_s=READOUT)
+    assert np.all(np.abs(err[:3]) < 0.5) and np.all(np.abs(err[3:]) < 0.03)
+
+
 def test_noise_free_the_readout_leaves_the_statistic_s_own_bias() -> None:
     # measured: 0.23 cm along the optical axis, 0.006 deg (the statistic's noise-free bias
     # at 414 x 125); as a global shutter 10.1 cm / 0.07 deg
