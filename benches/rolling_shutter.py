@@ -13,13 +13,20 @@ shutter; with ``estimate_clock_offset`` only; with ``rolling_shutter_s`` (the tr
 or ``--assumed`` s, a datasheet value that is off); with both. Per way: the pose's error,
 the estimated clock offset, the time.
 
+With ``--profile R1,R2,...`` it asks instead whether the data can tell the readout: on each
+street, ``mi`` from the truth (no global stage) with each assumed readout, and the statistic
+at its result (the report's cost slice at that readout): a peak at the true readout that
+stands out of the others is what an estimate of the readout would need.
+
     python benches/rolling_shutter.py [--trials 20] [--readout 0.03] [--delay 0]
         [--assumed 0.024] [--speed 5 --speed-spread 3 --yaw-rate 0 --yaw-rate-spread 0.2]
+        [--profile 0,0.01,0.02,0.025,0.03,0.035,0.04,0.05,0.06]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -32,7 +39,7 @@ from threadpoolctl import threadpool_limits
 
 from camlidar.errors import CalibrationError
 from camlidar.geometry import se3
-from camlidar.methods.registry import get_method, resolve_config
+from camlidar.methods.registry import get_method, get_objective, resolve_config
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 
@@ -42,6 +49,22 @@ def _error(T: Any, T_ref: Any) -> tuple[float, float, list[float]]:
     per_axis = [float(v) for v in np.r_[xi[:3] * 100, np.degrees(xi[3:])]]
     return (float(np.degrees(np.linalg.norm(xi[3:]))), float(np.linalg.norm(xi[:3]) * 100),
             per_axis)
+
+
+def _profile(ds: Any, readouts: list[float]) -> list[dict[str, float]]:
+    """The statistic at ``mi``'s result from the truth, for each assumed readout."""
+    m = get_method("mi")
+    build = get_objective("mi")
+    assert build is not None
+    T_true = ds.truth.primary.T
+    out = []
+    for R in readouts:
+        cfg = resolve_config(m, {"global_search": False, "covariance": False,
+                                 "rolling_shutter_s": R})
+        res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
+        value = float(build(ds.observations, cfg, res).evaluate(res.primary.T[None])[0])
+        out.append({"readout_s": R, "mi": value, "rho_z_cm": _error(res.primary.T, T_true)[2][2]})
+    return out
 
 
 def main() -> int:
@@ -56,6 +79,8 @@ def main() -> int:
     ap.add_argument("--speed-spread", type=float, default=3.0, help="m/s")
     ap.add_argument("--yaw-rate", type=float, default=0.0, help="rad/s")
     ap.add_argument("--yaw-rate-spread", type=float, default=0.2, help="rad/s")
+    ap.add_argument("--profile", default=None,
+                    help="comma-separated assumed readouts, s: the statistic's profile instead")
     ap.add_argument("--out", default="rolling_shutter.json", help="JSON file name in benches/out")
     args = ap.parse_args()
     assumed = args.readout if args.assumed is None else args.assumed
@@ -72,6 +97,7 @@ def main() -> int:
           f"rate {args.yaw_rate} +- {args.yaw_rate_spread} rad/s, {args.scans} stops")
     m = get_method("mi")
     rows: list[dict[str, Any]] = []
+    readouts = None if args.profile is None else [float(v) for v in args.profile.split(",")]
     with threadpool_limits(1):
         for seed in range(args.trials):
             ds = simulate_spinning_lidar(seed, scene="street", n_scans=args.scans, width=414,
@@ -80,6 +106,14 @@ def main() -> int:
                                          yaw_rate_spread=args.yaw_rate_spread, deskewed=True,
                                          image_delay=args.delay,
                                          rolling_shutter=args.readout)
+            if readouts is not None:
+                prof = _profile(ds, readouts)
+                rows.append({"seed": seed, "profile": prof})
+                best = max(prof, key=lambda p: p["mi"])
+                print(f"  {seed:3d} | peak at {1000 * best['readout_s']:.1f} ms | " + " ".join(
+                    f"{1000 * p['readout_s']:.0f} ms {p['mi']:.5f} ({p['rho_z_cm']:+.1f} cm)"
+                    for p in prof), flush=True)
+                continue
             T_true = ds.truth.primary.T
             row: dict[str, Any] = {"seed": seed}
             line = []
@@ -100,7 +134,13 @@ def main() -> int:
                                                         else f" ({clock:+.1f} ms)"))
             rows.append(row)
             print(f"  {seed:3d} | " + " | ".join(line), flush=True)
-    summary = {}
+    summary: dict[str, Any] = {}
+    if readouts is not None:
+        peaks = [max(r["profile"], key=lambda p: p["mi"])["readout_s"] for r in rows]
+        summary["peaks_ms"] = [1000 * p for p in peaks]
+        print(f"  peaks at {', '.join(f'{1000 * p:.1f}' for p in peaks)} ms (true "
+              f"{1000 * args.readout:.1f} ms)")
+        ways = {}
     for name in ways:
         ran = [r for r in rows if "refused" not in r[name]]
         if not ran:
