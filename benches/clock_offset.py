@@ -33,20 +33,12 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _pose_error import pose_error
 from _shared_data import DATA
-from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 DRIVE = "kitti_raw_2011_09_26_drive_0005_deepak3994"
-
-
-def _error(T: Any, T_ref: Any) -> tuple[float, float, list[float]]:
-    """(rotation deg, translation cm, [rho cm x3, phi deg x3]) of ``T`` against ``T_ref``."""
-    xi = se3.se3_log(T @ se3.inverse(T_ref))
-    per_axis = [float(v) for v in np.r_[xi[:3] * 100, np.degrees(xi[3:])]]
-    return (float(np.degrees(np.linalg.norm(xi[3:]))), float(np.linalg.norm(xi[:3]) * 100),
-            per_axis)
 
 
 def _calibrate(obs: Any, **options: Any) -> tuple[Any, float]:
@@ -76,8 +68,8 @@ def _simulation(args: argparse.Namespace) -> list[dict[str, Any]]:
         sigma = d.get("clock_offset_sigma_ms", float("nan"))
         row = {"seed": seed, "offset_ms": d["clock_offset_ms"], "error_ms": err_ms,
                "sigma_ms": sigma, "crlb_sigma_ms": d.get("clock_offset_crlb_sigma_ms"),
-               "pose_with": _error(est.primary.T, T_true),
-               "pose_without": _error(plain.primary.T, T_true),
+               "pose_with": pose_error(est.primary.T, T_true),
+               "pose_without": pose_error(plain.primary.T, T_true),
                "seconds_with": t_est, "seconds_without": t_plain}
         rows.append(row)
         pw, po = row["pose_with"], row["pose_without"]
@@ -118,8 +110,8 @@ def _kitti(frames: str, cameras: str, jackknife: bool) -> dict[str, Any] | None:
     out = {"offset_ms": d["clock_offset_ms"], "sigma_ms": d.get("clock_offset_sigma_ms"),
            "crlb_sigma_ms": d.get("clock_offset_crlb_sigma_ms"),
            "motion_spread": d["motion_spread"],
-           "pose_with": _error(est.primary.T, T_ref),
-           "pose_without": _error(plain.primary.T, T_ref),
+           "pose_with": pose_error(est.primary.T, T_ref),
+           "pose_without": pose_error(plain.primary.T, T_ref),
            "seconds_with": t, "seconds_without": t0}
     print(f"(b) KITTI drive 0005, cameras {cameras}, frames {frames}, deskew=true: offset "
           f"{out['offset_ms']:+.2f} +- {out['sigma_ms']} ms (CRLB {out['crlb_sigma_ms']}); "

@@ -37,18 +37,10 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _pose_error import pose_error
 from camlidar.errors import CalibrationError
-from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, get_objective, resolve_config
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
-
-
-def _error(T: Any, T_ref: Any) -> tuple[float, float, list[float]]:
-    """(rotation deg, translation cm, [rho cm x3, phi deg x3]) of ``T`` against ``T_ref``."""
-    xi = se3.se3_log(T @ se3.inverse(T_ref))
-    per_axis = [float(v) for v in np.r_[xi[:3] * 100, np.degrees(xi[3:])]]
-    return (float(np.degrees(np.linalg.norm(xi[3:]))), float(np.linalg.norm(xi[:3]) * 100),
-            per_axis)
 
 
 def _profile(ds: Any, readouts: list[float]) -> list[dict[str, float]]:
@@ -63,7 +55,8 @@ def _profile(ds: Any, readouts: list[float]) -> list[dict[str, float]]:
                                  "rolling_shutter_s": R})
         res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
         value = float(build(ds.observations, cfg, res).evaluate(res.primary.T[None])[0])
-        out.append({"readout_s": R, "mi": value, "rho_z_cm": _error(res.primary.T, T_true)[2][2]})
+        rho_z = pose_error(res.primary.T, T_true)[2][2]
+        out.append({"readout_s": R, "mi": value, "rho_z_cm": rho_z})
     return out
 
 
@@ -126,7 +119,7 @@ def main() -> int:
                     line.append("refused")
                     continue
                 seconds = time.perf_counter() - t0
-                rot, tr, axes = _error(res.primary.T, T_true)
+                rot, tr, axes = pose_error(res.primary.T, T_true)
                 row[name] = {"rot_deg": rot, "trans_cm": tr, "axes": axes, "seconds": seconds,
                              "clock_offset_ms": res.diagnostics.get("clock_offset_ms")}
                 clock = res.diagnostics.get("clock_offset_ms")
