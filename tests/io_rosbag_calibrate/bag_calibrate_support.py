@@ -23,6 +23,8 @@ from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image, LaserScan, PointCloud
 from camlidar.data.trajectory import Trajectory
 from camlidar.geometry import se3
+from camlidar.sim.registry import SimulatedDataset
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 T0_NS = 1_700_000_000_000_000_000  # bag clock starts here; sim stamps start at 0
 F8, U2 = 8, 4  # PointField datatypes
@@ -352,6 +354,18 @@ def spaced_stops(obs: ScanImageObservations) -> ScanImageObservations:
         images = tuple(dataclasses.replace(img, stamp=img.stamp + dt) for img in f.images)
         frames.append(dataclasses.replace(f, cloud=cloud, images=images))
     return dataclasses.replace(obs, frames=tuple(frames))
+
+
+def straight_drive_bag(base: Path, **sim_options: Any) -> tuple[SimulatedDataset, Path]:
+    """A simulated street of 10 stops at 414 x 125, driven straight at 2-8 m/s (each stop
+    its own speed) with ``sim_options`` (e.g. a camera clock or a rolling shutter), and its
+    bag: the sweeps in firing order with their time field and the base's odometry at each
+    stop's speed (:func:`write_moving_bag`). Returns (the simulated dataset, the bag)."""
+    ds = simulate_spinning_lidar(0, scene="street", n_scans=10, width=414, height=125,
+                                 speed=5.0, speed_spread=3.0, yaw_rate=0.0, **sim_options)
+    speeds = [f.lidar_twist_at_image[0][0] for f in ds.observations.frames]
+    return ds, write_moving_bag(base, spaced_stops(ds.observations), speeds=speeds,
+                                yaw_rate=0.0)
 
 
 def timed_cloud_msg(m: Msgs, c: PointCloud) -> Any:

@@ -23,6 +23,7 @@ from bag_calibrate_support import (
     cam_topics,
     drive_motion,
     spaced_stops,
+    straight_drive_bag,
     write_moving_bag,
 )
 
@@ -195,11 +196,7 @@ def test_a_camera_clock_behind_is_found_from_a_bag(
     # velocity from the odometry and finds the offset with the pose. Measured: 29.15 +- 1.87
     # ms, the pose within (0.44, -0.13, -0.46) cm / 0.023 deg; without the option the pose
     # is 14.4 cm off along the optical axis.
-    ds = simulate_spinning_lidar(0, scene="street", n_scans=10, width=414, height=125,
-                                 speed=5.0, speed_spread=3.0, image_delay=0.03, yaw_rate=0.0)
-    speeds = [f.lidar_twist_at_image[0][0] for f in ds.observations.frames]
-    bag = write_moving_bag(tmp_path / "run", spaced_stops(ds.observations), speeds=speeds,
-                           yaw_rate=0.0)
+    ds, bag = straight_drive_bag(tmp_path / "run", image_delay=0.03)
     out = tmp_path / "r.yaml"
     assert main(["calibrate", "mi", str(bag), "estimate_clock_offset=true",
                  "--camera-topic", cam_topics(0)[0], "--lidar-topic", CLOUD,

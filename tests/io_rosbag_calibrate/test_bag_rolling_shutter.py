@@ -8,12 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from bag_calibrate_support import CLOUD, ODOM, cam_topics, spaced_stops, write_moving_bag
+from bag_calibrate_support import CLOUD, ODOM, cam_topics, straight_drive_bag
 
 from camlidar.cli.main import main
 from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result
-from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 
 def test_a_rolling_shutter_from_a_bag(tmp_path: Path,
@@ -24,12 +23,7 @@ def test_a_rolling_shutter_from_a_bag(tmp_path: Path,
     # (0.60, 0.13, 0.07) cm / 0.029 deg of the truth; taken as a global shutter, the
     # benchmark's streets end 8-13 cm off, mostly along the optical axis
     # (benches/rolling_shutter.py).
-    ds = simulate_spinning_lidar(0, scene="street", n_scans=10, width=414, height=125,
-                                 speed=5.0, speed_spread=3.0, yaw_rate=0.0,
-                                 rolling_shutter=0.03)
-    speeds = [f.lidar_twist_at_image[0][0] for f in ds.observations.frames]
-    bag = write_moving_bag(tmp_path / "run", spaced_stops(ds.observations), speeds=speeds,
-                           yaw_rate=0.0)
+    ds, bag = straight_drive_bag(tmp_path / "run", rolling_shutter=0.03)
     out = tmp_path / "r.yaml"
     assert main(["calibrate", "mi", str(bag), "rolling_shutter_s=0.03",
                  "--camera-topic", cam_topics(0)[0], "--lidar-topic", CLOUD,
