@@ -15,7 +15,12 @@ from camlidar.data.views import LaserView
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 
-__all__ = ["ScanImageFrame", "ScanImageObservations"]
+__all__ = ["MOTION_SOURCES", "ScanImageFrame", "ScanImageObservations"]
+
+# Where the lidar's velocity at each image (ScanImageFrame.lidar_twist_at_image) comes from:
+# what the clock offset and the rolling shutter tell a user whose data lack it.
+MOTION_SOURCES = ("read a ROS bag with --odometry-topic (or --world-frame), KITTI raw with "
+                  "deskew=true, or simulate with speed/yaw_rate")
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,6 +76,16 @@ class ScanImageFrame:
                     raise InputFormatError(
                         f"{what}[{i}]: expected 6 finite numbers (v m/s, omega rad/s)")
             object.__setattr__(self, "lidar_twist_at_image", tw)
+
+    def twists(self, what: str) -> tuple[NDArray[np.float64], ...]:
+        """``lidar_twist_at_image``, or an InputFormatError saying that ``what`` (e.g. "a
+        clock offset") needs it and how to get it (:data:`MOTION_SOURCES`)."""
+        if self.lidar_twist_at_image is None:
+            raise InputFormatError(
+                f"scan-image frame {self.label!r}: {what} needs the lidar's motion at each "
+                f"image ({MOTION_SOURCES}, as for the calibration)"
+            )
+        return self.lidar_twist_at_image
 
     def points_for_camera(self, i: int) -> NDArray[np.float64]:
         """(N, 3) the cloud's points in the lidar frame at camera ``i``'s image time."""
@@ -202,15 +217,10 @@ class ScanImageObservations:
         estimated clock offset. Raises InputFormatError when a frame has no twists."""
         frames = []
         for fr in self.frames:
-            if fr.lidar_twist_at_image is None:
-                raise InputFormatError(
-                    f"scan-image frame {fr.label!r}: a clock offset needs the lidar's motion "
-                    "at each image (read the data as for the calibration: with "
-                    "--odometry-topic / --world-frame, or KITTI deskew=true)"
-                )
+            twists = fr.twists("a clock offset")
             before = fr.T_lidar_at_image or tuple(np.eye(4) for _ in fr.images)
             moved = tuple(se3.se3_exp(-float(offset_s) * xi) @ T
-                          for xi, T in zip(fr.lidar_twist_at_image, before, strict=True))
+                          for xi, T in zip(twists, before, strict=True))
             frames.append(replace(fr, T_lidar_at_image=moved))
         return replace(self, frames=tuple(frames))
 
@@ -245,13 +255,8 @@ class ScanImageObservations:
                       readout: float) -> NDArray[np.float64]:
         """Camera ``i``'s points of ``fr`` at their rows' times under ``result``'s extrinsic
         (a rolling shutter of ``readout`` s; :mod:`camlidar.data.rolling_shutter`)."""
-        if fr.lidar_twist_at_image is None:
-            raise InputFormatError(
-                f"scan-image frame {fr.label!r}: a rolling shutter needs the lidar's motion "
-                "at each image (read the data as for the calibration: with --odometry-topic "
-                "/ --world-frame)"
-            )
+        twist = fr.twists("a rolling shutter")[i]
         cam = self.cameras[i]
         T = result.get(cam.frame, self.lidar_frame).T
-        return points_at_row_times(P, fr.lidar_twist_at_image[i],
+        return points_at_row_times(P, twist,
                                    partial(camera_rows, T, cam), int(cam.height), readout)

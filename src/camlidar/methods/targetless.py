@@ -71,7 +71,7 @@ from camlidar.costs.scan_image_cost import (
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
 from camlidar.data.rolling_shutter import readout_option
-from camlidar.data.scan_image import ScanImageObservations
+from camlidar.data.scan_image import MOTION_SOURCES, ScanImageObservations
 from camlidar.errors import (
     CalibrationError,
     DegenerateConfigurationError,
@@ -674,8 +674,7 @@ def calibrate_scan_image(
         if pairs.twist is None:
             raise InputFormatError(
                 "rolling_shutter_s: the data do not carry the lidar's motion at each image; "
-                "read a ROS bag with --odometry-topic (or --world-frame), or simulate with "
-                "speed/yaw_rate"
+                + MOTION_SOURCES
             )
         # each point at its row's time, the rows where the start projects them; taken
         # again at the global stage's result and at the estimate

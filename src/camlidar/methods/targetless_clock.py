@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 
 from camlidar.costs.scan_image_cost import HistogramCost, PreparedPairs
+from camlidar.data.scan_image import MOTION_SOURCES
 from camlidar.errors import CalibrationError, DegenerateConfigurationError, InputFormatError
 from camlidar.optim.crlb import block_inflation, information_inverse, score_table
 from camlidar.optim.pose_search import PoseChart
@@ -83,8 +84,7 @@ def check_motion_spread(pairs: PreparedPairs) -> tuple[float, float]:
     if pairs.twist is None:
         raise InputFormatError(
             "estimate_clock_offset: the data do not carry the lidar's motion at each image; "
-            "read a ROS bag with --odometry-topic (or --world-frame), KITTI raw with "
-            "deskew=true, or simulate with speed/yaw_rate"
+            + MOTION_SOURCES
         )
     dev = pairs.twist - pairs.twist.mean(axis=0)
     dv = float(np.linalg.norm(dev[:, :3], axis=1).max())
