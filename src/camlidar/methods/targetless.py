@@ -917,6 +917,15 @@ def calibrate_scan_image(
     if readout > 0.0:
         pairs = pairs.with_rolling_shutter(readout, T)
         cost_cache.clear()
+
+    def polish(c: BatchObjective, T0: F64) -> F64:
+        """The final compass search with sub-unit steps (``final_step``) from ``T0``."""
+        nonlocal evals
+        fchart = PoseChart(T0)
+        fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
+        evals += fine.evaluations
+        return fchart.transform(fine.s)
+
     # Local stage on the finest level.
     raw_cost = raw_cost_at(levels[-1], T)
     cost = _bounded(raw_cost, T_start, max_m, max_rad)
@@ -941,10 +950,7 @@ def calibrate_scan_image(
         # translation-down / pitch direction. A compass search with sub-unit steps climbs
         # to the peak (half the bias there; 85-230 more evaluations).
         if final_step > 0:
-            fchart = PoseChart(T)
-            fine = compass_search(cost, fchart, start_step=0.5, min_step=final_step)
-            evals += fine.evaluations
-            T = fchart.transform(fine.s)
+            T = polish(cost, T)
     clock: ClockOffsetFit | None = None
     if estimate_clock:
         assert isinstance(raw_cost, HistogramCost)
@@ -978,10 +984,7 @@ def calibrate_scan_image(
             cost = _bounded(raw_cost.with_clock_offset(clock.offset_s), T_start, max_m,
                             max_rad)
         if final_step > 0:
-            fchart = PoseChart(T)
-            fine = compass_search(cost, fchart, start_step=0.5, min_step=final_step)
-            evals += fine.evaluations
-            T = fchart.transform(fine.s)
+            T = polish(cost, T)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
