@@ -125,4 +125,4 @@ def crlb_covariance(info: F64, max_sigma: tuple[float, float] = (10.0, 1.0)) -> 
         raise DegenerateConfigurationError(
             f"CRLB sigma {np.round(sig, 4).tolist()} (m, rad): the data do not constrain the pose"
         )
-    return 0.5 * (cov + cov.T)
+    return cov  # already symmetric (information_inverse)
