@@ -81,11 +81,11 @@ from camlidar.errors import (
 from camlidar.geometry import se3
 from camlidar.methods.registry import CalibrateFn, Method, option_int, register
 from camlidar.methods.targetless_clock import (
-    ClockOffsetFit,
     check_motion_spread,
     clock_offset_covariance,
     fit_clock_offset,
 )
+from camlidar.methods.targetless_profile import ProfileFit
 from camlidar.optim.barzilai_borwein import AscentResult, barzilai_borwein_ascent
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.crlb import block_inflation, crlb_covariance, score_table
@@ -951,7 +951,7 @@ def calibrate_scan_image(
         # to the peak (half the bias there; 85-230 more evaluations).
         if final_step > 0:
             T = polish(cost, T)
-    clock: ClockOffsetFit | None = None
+    clock: ProfileFit | None = None
     if estimate_clock:
         assert isinstance(raw_cost, HistogramCost)
         raw_cost(T[None])  # the smoothing bandwidth fixed, shared by every offset
@@ -971,7 +971,7 @@ def calibrate_scan_image(
         # The rows were taken at the global stage's result; at the estimate (and its clock
         # offset) they moved a little. Take them there and polish with the final search's
         # steps; the clock offset stays (a pixel's worth of readout is far below its sigma).
-        at = pairs if clock is None else pairs.with_clock_offset(clock.offset_s)
+        at = pairs if clock is None else pairs.with_clock_offset(clock.value_s)
         pairs = at.with_rolling_shutter(readout, T)
         if clock is not None:
             pairs = dataclasses.replace(pairs, pair_motion=None)
@@ -981,7 +981,7 @@ def calibrate_scan_image(
         if clock is not None:
             assert isinstance(raw_cost, HistogramCost)
             raw_cost(T[None])  # fixes the bandwidth, as for the offset's profile
-            cost = _bounded(raw_cost.with_clock_offset(clock.offset_s), T_start, max_m,
+            cost = _bounded(raw_cost.with_clock_offset(clock.value_s), T_start, max_m,
                             max_rad)
         if final_step > 0:
             T = polish(cost, T)
@@ -1020,7 +1020,7 @@ def calibrate_scan_image(
                 cov, crlb, inflation = _covariance(hc, T, block_px)
             else:
                 cov, crlb, inflation, clock_sigma, clock_sigma0 = clock_offset_covariance(
-                    hc, T, clock.offset_s, block_px)
+                    hc, T, clock.value_s, block_px)
         except DegenerateConfigurationError as exc:
             crlb_note = str(exc)
         except InsufficientDataError as exc:
@@ -1084,7 +1084,7 @@ def calibrate_scan_image(
         diag["rolling_shutter_s"] = readout
     if clock is not None and motion_spread is not None:
         # camera stamp + offset = the lidar clock's time of the image
-        diag["clock_offset_ms"] = round(1000.0 * clock.offset_s, 3)
+        diag["clock_offset_ms"] = round(1000.0 * clock.value_s, 3)
         if np.isfinite(clock_sigma):
             sigma_ms = 1000.0 * clock_sigma
             if jk is not None and "clock_offset_sigma_ms" in jk:
