@@ -9,10 +9,24 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bag_calibrate_support import CLOUD, ODOM, cam_topics, straight_drive_bag
+from numpy.typing import NDArray
 
 from camlidar.cli.main import main
+from camlidar.data.result import CalibrationResult
 from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result
+
+
+def _calibrate_drive(tmp_path: Path, option: str
+                     ) -> tuple[CalibrationResult, NDArray[np.float64]]:
+    """``camlidar calibrate mi`` with ``option`` on the drive's bag read with odometry: the
+    result and its (rho, phi) error against the truth."""
+    ds, bag = straight_drive_bag(tmp_path / "run", rolling_shutter=0.03)
+    out = tmp_path / "r.yaml"
+    assert main(["calibrate", "mi", str(bag), option, "--camera-topic", cam_topics(0)[0],
+                 "--lidar-topic", CLOUD, "--odometry-topic", ODOM, "-o", str(out)]) == 0
+    res = load_result(out)
+    return res, se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
 
 
 def test_a_rolling_shutter_from_a_bag(tmp_path: Path,
@@ -23,13 +37,19 @@ def test_a_rolling_shutter_from_a_bag(tmp_path: Path,
     # (0.60, 0.13, 0.07) cm / 0.029 deg of the truth; taken as a global shutter, the
     # benchmark's streets end 8-13 cm off, mostly along the optical axis
     # (benches/rolling_shutter.py).
-    ds, bag = straight_drive_bag(tmp_path / "run", rolling_shutter=0.03)
-    out = tmp_path / "r.yaml"
-    assert main(["calibrate", "mi", str(bag), "rolling_shutter_s=0.03",
-                 "--camera-topic", cam_topics(0)[0], "--lidar-topic", CLOUD,
-                 "--odometry-topic", ODOM, "-o", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "rolling shutter: 30.0 ms readout" in printed
-    res = load_result(out)
-    err = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
+    _, err = _calibrate_drive(tmp_path, "rolling_shutter_s=0.03")
+    assert "rolling shutter: 30.0 ms readout" in capsys.readouterr().out
+    assert np.linalg.norm(err[:3]) < 0.01 and np.degrees(np.linalg.norm(err[3:])) < 0.05
+
+
+def test_the_readout_estimated_from_a_bag(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    # The same drive, the readout not given: estimate_rolling_shutter finds it with the
+    # pose, from the velocities the odometry gives at the images.
+    res, err = _calibrate_drive(tmp_path, "estimate_rolling_shutter=true")
+    estimate = res.rolling_shutter_estimate_ms()
+    assert estimate is not None and estimate[1] is not None
+    assert f"rolling shutter: {estimate[0]:.1f} +- {estimate[1]:.1f} ms readout, estimated" in (
+        capsys.readouterr().out)
+    assert abs(estimate[0] - 30.0) < 3.0 * estimate[1] and estimate[1] < 4.0
     assert np.linalg.norm(err[:3]) < 0.01 and np.degrees(np.linalg.norm(err[3:])) < 0.05

@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.registry import SimulatedDataset
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 
 def mi_from_truth(ds: SimulatedDataset, **options: Any
@@ -24,3 +25,14 @@ def mi_from_truth(ds: SimulatedDataset, **options: Any
     res = m.calibrate(dataclasses.replace(ds.observations, nominal=T_true), cfg, None)
     xi = se3.se3_log(res.primary.T @ se3.inverse(T_true))
     return np.r_[xi[:3] * 100, np.degrees(xi[3:])], dict(res.diagnostics)
+
+
+def rolling_street(readout: float, image_delay: float = 0.0, noise: bool = True,
+                   n_scans: int = 10) -> SimulatedDataset:
+    """A street seen by a rolling shutter of ``readout`` s: 10 stops at 2-8 m/s turning at
+    up to 0.2 rad/s, 414 x 125, exact sweeps, the camera clock ``image_delay`` s behind."""
+    noise_kw = {} if noise else {"reflectivity_noise": 0.0, "image_noise": 0.0}
+    return simulate_spinning_lidar(0, scene="street", n_scans=n_scans, width=414, height=125,
+                                   speed=5.0, speed_spread=3.0, yaw_rate_spread=0.2,
+                                   deskewed=True, rolling_shutter=readout,
+                                   image_delay=image_delay, **noise_kw)

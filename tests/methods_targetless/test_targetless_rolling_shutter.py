@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from targetless_support import mi_from_truth
+from targetless_support import mi_from_truth, rolling_street
 
 from camlidar.cli.main import main
 from camlidar.costs.scan_image_cost import prepare_pairs
@@ -28,14 +28,9 @@ from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 READOUT = 0.03  # a 30 ms readout, top row first
 
 
-def _street(noise: bool = True, image_delay: float = 0.0, n_scans: int = 10
-            ) -> SimulatedDataset:
+def _street(noise: bool = True, image_delay: float = 0.0) -> SimulatedDataset:
     # 10 stops at 2-8 m/s turning at up to 0.2 rad/s: the last row is seen 6-24 cm further on
-    noise_kw = {} if noise else {"reflectivity_noise": 0.0, "image_noise": 0.0}
-    return simulate_spinning_lidar(0, scene="street", n_scans=n_scans, width=414, height=125,
-                                   speed=5.0, speed_spread=3.0, yaw_rate_spread=0.2,
-                                   deskewed=True, rolling_shutter=READOUT,
-                                   image_delay=image_delay, **noise_kw)
+    return rolling_street(READOUT, image_delay=image_delay, noise=noise)
 
 
 @pytest.fixture(scope="module")

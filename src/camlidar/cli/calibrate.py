@@ -73,7 +73,12 @@ def run(args: argparse.Namespace) -> int:
               + ("" if clock[1] is None else f" +- {clock[1]:.2f}")
               + " ms (camera stamp + offset = the lidar clock's time of the image)")
     readout = result.rolling_shutter_s()
-    if readout > 0.0:
+    estimated = result.rolling_shutter_estimate_ms()
+    if estimated is not None:
+        print(f"  rolling shutter: {estimated[0]:.1f}"
+              + ("" if estimated[1] is None else f" +- {estimated[1]:.1f}")
+              + " ms readout, estimated (each point at its image row's time)")
+    elif readout > 0.0:
         print(f"  rolling shutter: {1000.0 * readout:.1f} ms readout (each point at its "
               "image row's time)")
     # A direction the data do not determine (held at the start, its variance inflated) is

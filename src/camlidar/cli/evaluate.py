@@ -20,11 +20,15 @@ def run(args: argparse.Namespace) -> int:
     result, truth = load_result(args.result), load_result(args.truth)
     errors = compare_results(result, truth)
     got, want = result.clock_offset_ms(), truth.clock_offset_ms()
+    readout = result.rolling_shutter_estimate_ms()
+    true_readout_ms = 1000.0 * truth.rolling_shutter_s()
     if args.json:
         doc: dict[str, Any] = {"method": result.method,
                                "extrinsics": [e.as_dict() for e in errors]}
         if got is not None and want is not None:
             doc["clock_offset_error_ms"] = got[0] - want[0]
+        if readout is not None:
+            doc["rolling_shutter_error_ms"] = readout[0] - true_readout_ms
         print(json.dumps(doc))
         return 0
     from rich.console import Console
@@ -38,8 +42,15 @@ def run(args: argparse.Namespace) -> int:
                       f"{e.translation_m:.4f}", "-" if e.nees is None else f"{e.nees:.2f}")
     Console().print(table)
     if got is not None and want is not None:
-        err, sigma = got[0] - want[0], got[1]
-        in_sigma = "" if sigma is None else f", {abs(err) / sigma:.2f} sigma"
-        print(f"clock offset: {got[0]:+.2f} ms against {want[0]:+.2f} ms (error {err:+.2f} ms"
-              f"{in_sigma})")
+        print(_against("clock offset", "{:+.2f} ms", got, want[0]))
+    if readout is not None:
+        print(_against("rolling shutter", "{:.2f} ms readout", readout, true_readout_ms))
     return 0
+
+
+def _against(label: str, form: str, got: tuple[float, float | None], want: float) -> str:
+    """One line: an estimate (value, 1-sigma or None) against the truth, and the error."""
+    err, sigma = got[0] - want, got[1]
+    in_sigma = "" if sigma is None else f", {abs(err) / sigma:.2f} sigma"
+    return (f"{label}: {form.format(got[0])} against {form.format(want)} "
+            f"(error {err:+.2f} ms{in_sigma})")

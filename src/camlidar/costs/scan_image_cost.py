@@ -179,13 +179,33 @@ class PreparedPairs:
         out = np.empty_like(P64)
         for k in range(self.n_pairs):
             a, b = int(self.starts[k]), int(self.starts[k + 1])
-            cam = self.cameras[int(self.pair_camera[k])] if self.cameras else None
-            rows_of = partial(_camera_rows, Tk[k], self.intr[k], cam)
-            height = int(cam.height) if cam is not None else self.grey[k].shape[0]
+            rows_of, height = self._rows_of(k, Tk[k])
             out[a:b] = points_at_row_times(P64[a:b], self.twist[k], rows_of, height,
                                            readout_s)
         return replace(self, P=out.astype(np.float32), rolling_shutter_s=float(readout_s),
                        P_global_shutter=base)
+
+    def _rows_of(self, k: int, T_cam_lidar: F64) -> tuple[Callable[[F64], F64], int]:
+        """Pair k's (N, 3) lidar points -> (N,) sensor rows under its (3, 4)
+        ``T_cam_lidar``, and the sensor's height in rows."""
+        cam = self.cameras[int(self.pair_camera[k])] if self.cameras else None
+        height = int(cam.height) if cam is not None else self.grey[k].shape[0]
+        return partial(_camera_rows, T_cam_lidar, self.intr[k], cam), height
+
+    def mean_row_fraction(self, T_rig_lidar: F64) -> float:
+        """The mean of ``row / H`` over the points ``T_rig_lidar`` (and ``pair_motion``)
+        projects onto a sensor row (``0 <= row < H``): where in the readout the points lie
+        on average, e.g. 0.6 when they fill the lower part of the images. NaN for none."""
+        Tk = self.pair_transforms(T_rig_lidar)[0].astype(np.float64)
+        total, count = 0.0, 0
+        for k in range(self.n_pairs):
+            a, b = int(self.starts[k]), int(self.starts[k + 1])
+            rows_of, height = self._rows_of(k, Tk[k])
+            frac = rows_of(self.P[a:b].astype(np.float64)) / height
+            on = (frac >= 0.0) & (frac < 1.0)  # False for NaN
+            total += float(frac[on].sum())
+            count += int(on.sum())
+        return total / count if count else float("nan")
 
     def pair_transforms(self, T_rig_lidar: F64) -> NDArray[np.float32]:
         """(M, 4, 4) candidates -> (M, n_pairs, 3, 4) float32 ``T_cam_lidar`` per pair
@@ -759,6 +779,7 @@ class HistogramCost:
                 f"{idx.size} points: a histogram cost takes fewer than {pk.MAX_VOTES}; "
                 "use fewer frames or subsample the clouds"
             )
+        self._idx = idx  # the voting points' indices into pairs.P
         self._P3 = np.ascontiguousarray(pairs.P[idx].T)  # (3, n) x, y, z rows
         self._xbin = np.ascontiguousarray(xb[idx])
         pair_of = np.searchsorted(pairs.starts, idx, side="right") - 1
@@ -790,6 +811,22 @@ class HistogramCost:
                                    "smoothing bandwidth is fixed by its first histogram)")
         out = copy.copy(self)
         out.pairs = self.pairs.with_clock_offset(offset_s)
+        return out
+
+    def with_rolling_shutter(self, readout_s: float, T_rig_lidar: F64) -> HistogramCost:
+        """This cost with each point at its image row's time for a ``readout_s`` readout,
+        the rows where ``T_rig_lidar`` (and any clock offset: apply that first) projects
+        the points (:meth:`PreparedPairs.with_rolling_shutter`). It shares the images, bins,
+        ``min_votes`` and the smoothing bandwidth, which must already be fixed, so that
+        scores at different readouts compare; the same points vote (the reflectivity and
+        visibility filters are kept, not taken again). Readouts below 0 are allowed here
+        (rows read bottom to top, for a derivative at 0)."""
+        if self.smoothing and self._bandwidth is None:
+            raise CalibrationError("with_rolling_shutter: evaluate the cost once first (the "
+                                   "smoothing bandwidth is fixed by its first histogram)")
+        out = copy.copy(self)
+        out.pairs = self.pairs.with_rolling_shutter(readout_s, T_rig_lidar)
+        out._P3 = np.ascontiguousarray(out.pairs.P[self._idx].T)
         return out
 
     def histograms(self, T_rig_lidar: F64) -> F64:

@@ -60,14 +60,21 @@ class CalibrationResult:
         simulated truth's), ms, with its 1-sigma (None when not stated), read from the
         diagnostics ``clock_offset_ms`` / ``clock_offset_sigma_ms``; None without one. An
         image stamped ``s`` by the camera was taken at lidar time ``s + offset``."""
-        def number(v: Any) -> float | None:
-            return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-
-        offset = number(self.diagnostics.get("clock_offset_ms"))
+        offset = _number(self.diagnostics.get("clock_offset_ms"))
         if offset is None:
             return None
-        sigma = number(self.diagnostics.get("clock_offset_sigma_ms"))
+        sigma = _number(self.diagnostics.get("clock_offset_sigma_ms"))
         return offset, sigma if sigma is not None and sigma > 0 else None
+
+    def rolling_shutter_estimate_ms(self) -> tuple[float, float | None] | None:
+        """The readout time the method estimated (``estimate_rolling_shutter``), ms, with
+        its 1-sigma (None when not stated), from the diagnostics ``rolling_shutter_s`` /
+        ``rolling_shutter_sigma_ms``; None when the readout was given or there is none."""
+        readout = _number(self.diagnostics.get("rolling_shutter_s"))
+        if readout is None or self.diagnostics.get("rolling_shutter_estimated") is not True:
+            return None
+        sigma = _number(self.diagnostics.get("rolling_shutter_sigma_ms"))
+        return 1000.0 * readout, sigma if sigma is not None and sigma > 0 else None
 
     def rolling_shutter_s(self) -> float:
         """The rolling-shutter readout time (s) the result's points were corrected for
@@ -77,3 +84,8 @@ class CalibrationResult:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             return 0.0
         return float(v) if float(v) > 0 else 0.0
+
+
+def _number(v: Any) -> float | None:
+    """A diagnostics value as a float; None for anything but a number (booleans too)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None

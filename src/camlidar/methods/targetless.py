@@ -28,7 +28,10 @@ the statistic's profile over offsets, and its uncertainty joins the pose's
 (:mod:`camlidar.methods.targetless_clock`). With ``rolling_shutter_s`` (a rolling shutter's
 readout time, from the camera's datasheet; data with the lidar's velocity) each point is
 taken at the time its image row was exposed (:mod:`camlidar.data.rolling_shutter`), the rows
-where the start, the global stage's result and the estimate put the points.
+where the start, the global stage's result and the estimate put the points. With
+``estimate_rolling_shutter`` instead the readout is estimated after the local stage (and
+after the clock offset, which it shares the points' mean delay with), as the peak of its
+profile over ``0..rolling_shutter_bound_s`` (:mod:`camlidar.methods.targetless_readout`).
 
 The histogram statistics compare reflectivity with the image's *local contrast*
 (``contrast_px``, :func:`camlidar.costs.scan_image_cost.local_contrast`), not its raw grey
@@ -86,6 +89,13 @@ from camlidar.methods.targetless_clock import (
     fit_clock_offset,
 )
 from camlidar.methods.targetless_profile import ProfileFit
+from camlidar.methods.targetless_readout import (
+    check_moving,
+    fit_readout,
+    fit_readout_and_offset,
+    readout_bound_option,
+    readout_covariance,
+)
 from camlidar.optim.barzilai_borwein import AscentResult, barzilai_borwein_ascent
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.crlb import block_inflation, crlb_covariance, score_table
@@ -167,6 +177,10 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
     "estimate_clock_offset": False,
     "clock_offset_bound_s": 0.05,
+    # the rolling shutter's readout within 0..rolling_shutter_bound_s, estimated with the
+    # pose (needs the lidar's velocity at each image; instead of rolling_shutter_s)
+    "estimate_rolling_shutter": False,
+    "rolling_shutter_bound_s": 0.1,
 }
 EDGE_DEFAULTS: dict[str, Any] = {**DEFAULTS, "restarts": 2}
 QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
@@ -350,6 +364,7 @@ def _frame_jackknife(
     T_inv = se3.inverse(T)
     xs = []
     offsets = []  # each subset's clock offset, ms (estimate_clock_offset)
+    readouts = []  # each subset's readout, ms (estimate_rolling_shutter)
     for i in range(n):
         keep = [j for j in range(n) if j != i]
         try:
@@ -361,6 +376,8 @@ def _frame_jackknife(
         xs.append(se3.se3_log(sub.primary.T @ T_inv))
         if "clock_offset_ms" in sub.diagnostics:
             offsets.append(float(sub.diagnostics["clock_offset_ms"]))
+        if sub.diagnostics.get("rolling_shutter_estimated"):
+            readouts.append(1000.0 * float(sub.diagnostics["rolling_shutter_s"]))
     X = np.array(xs)
     d = X - X.mean(axis=0)
     cov = (n - 1) / n * (d.T @ d)
@@ -380,11 +397,13 @@ def _frame_jackknife(
         ],
         "seconds": round(time.perf_counter() - t0, 3),
     }
-    if len(offsets) == n:
-        o = np.array(offsets)
-        diag["clock_offset_sigma_ms"] = round(
-            float(np.sqrt((n - 1) / n * np.sum((o - o.mean()) ** 2))), 3)
-        diag["clock_offsets_ms"] = [round(v, 3) for v in offsets]
+    for values, sigma_key, list_key in (
+            (offsets, "clock_offset_sigma_ms", "clock_offsets_ms"),
+            (readouts, "rolling_shutter_sigma_ms", "rolling_shutter_readouts_ms")):
+        if len(values) == n:
+            o = np.array(values)
+            diag[sigma_key] = round(float(np.sqrt((n - 1) / n * np.sum((o - o.mean()) ** 2))), 3)
+            diag[list_key] = [round(v, 3) for v in values]
     return cov, diag
 
 
@@ -654,6 +673,18 @@ def calibrate_scan_image(
             f"option clock_offset_bound_s: expected 0 < seconds <= 1, got {clock_bound!r}"
         )
     readout = readout_option(config.get("rolling_shutter_s", 0.0))
+    estimate_readout = config.get("estimate_rolling_shutter", False)
+    if not isinstance(estimate_readout, bool):
+        raise InputFormatError(
+            f"option estimate_rolling_shutter: expected true or false, got {estimate_readout!r}"
+        )
+    if estimate_readout and statistic == "edge":
+        raise InputFormatError("option estimate_rolling_shutter: for mi, chi2 and nid (the "
+                               "histogram statistics' profile and information)")
+    if estimate_readout and readout > 0.0:
+        raise InputFormatError("options rolling_shutter_s and estimate_rolling_shutter: give "
+                               "the readout or estimate it, not both")
+    readout_bound = readout_bound_option(config.get("rolling_shutter_bound_s", 0.1))
     T_start, start_src = _start(obs, initial)
     if not isinstance(config.get("reflectivity_contrast", False), bool):
         raise InputFormatError(
@@ -670,12 +701,12 @@ def calibrate_scan_image(
         vertical_edges=bool(config["vertical_edges"]),
         cache=prep_cache,
     )
+    if (readout > 0.0 or estimate_readout) and pairs.twist is None:
+        raise InputFormatError(
+            ("estimate_rolling_shutter" if estimate_readout else "rolling_shutter_s")
+            + ": the data do not carry the lidar's motion at each image; " + MOTION_SOURCES
+        )
     if readout > 0.0:
-        if pairs.twist is None:
-            raise InputFormatError(
-                "rolling_shutter_s: the data do not carry the lidar's motion at each image; "
-                + MOTION_SOURCES
-            )
         # each point at its row's time, the rows where the start projects them; taken
         # again at the global stage's result and at the estimate
         pairs = pairs.with_rolling_shutter(readout, T_start)
@@ -687,6 +718,8 @@ def calibrate_scan_image(
     coarse_pairs = pairs if obs_c is obs else pairs.with_intensity(obs)
     # before the search: data that cannot tell a clock offset fail in a moment, not after it
     motion_spread = check_motion_spread(pairs) if estimate_clock else None
+    if estimate_readout:
+        check_moving(pairs)
     if statistic != "edge":
         inten = pairs.intensity[np.isfinite(pairs.intensity)]
         if inten.size and float(np.ptp(inten)) == 0.0:
@@ -913,7 +946,7 @@ def calibrate_scan_image(
             search_stages(spread_starts(_ROUGH_GUESS_BOX, grid, grid_scores), False,
                           f"{statistic} search (rough guess)")
     assert best is not None
-    T = best[1]
+    T = T_global = best[1]
     if readout > 0.0:
         pairs = pairs.with_rolling_shutter(readout, T)
         cost_cache.clear()
@@ -926,65 +959,98 @@ def calibrate_scan_image(
         evals += fine.evaluations
         return fchart.transform(fine.s)
 
-    # Local stage on the finest level.
-    raw_cost = raw_cost_at(levels[-1], T)
-    cost = _bounded(raw_cost, T_start, max_m, max_rad)
-    chart = PoseChart(T)
     converged = True
     iterations = 0
-    local: AscentResult | None
-    if config["optimizer"] == "bb":
-        local = barzilai_borwein_ascent(cost, chart, max_iter=max_iter)
-    elif config["optimizer"] == "nelder-mead":
-        local = nelder_mead_ascent(cost, chart, max_evals=max_iter * 13)
-    else:
-        local = None
-    if local is not None:
+
+    def local_stage(c: BatchObjective, T0: F64) -> F64:
+        """The local ascent on the finest level from ``T0``, then the final search."""
+        nonlocal evals, iterations, converged
+        chart = PoseChart(T0)
+        local: AscentResult | None
+        if config["optimizer"] == "bb":
+            local = barzilai_borwein_ascent(c, chart, max_iter=max_iter)
+        elif config["optimizer"] == "nelder-mead":
+            local = nelder_mead_ascent(c, chart, max_evals=max_iter * 13)
+        else:
+            return T0
         evals += local.evaluations
-        iterations = local.iterations
-        converged = local.converged
-        T = chart.transform(local.s)
+        iterations += local.iterations
+        converged = converged and local.converged
+        T1 = chart.transform(local.s)
         # The ascent's gradient takes 1-unit central differences (1 cm, 0.1 deg), far wider
         # than the CRLB (~1 mm, ~0.005 deg on a 10-scan street), and stops short: in
         # simulation its end scored *below* the truth, on the ridge of the coupled
         # translation-down / pitch direction. A compass search with sub-unit steps climbs
         # to the peak (half the bias there; 85-230 more evaluations).
-        if final_step > 0:
-            T = polish(cost, T)
+        return polish(c, T1) if final_step > 0 else T1
+
+    # Local stage on the finest level.
+    raw_cost = raw_cost_at(levels[-1], T)
+    cost = _bounded(raw_cost, T_start, max_m, max_rad)
+    T = local_stage(cost, T)
+
+    def refine(c: HistogramCost, T0: F64) -> tuple[F64, float, int]:
+        # a timing profile's pose search: the final search's compass steps, from a
+        # neighbouring value's pose
+        ch = PoseChart(T0)
+        r = compass_search(_bounded(c, T_start, max_m, max_rad), ch, start_step=1.0,
+                           min_step=max(final_step, 0.02))
+        return ch.transform(r.s), float(r.value), r.evaluations
+
     clock: ProfileFit | None = None
     if estimate_clock:
         assert isinstance(raw_cost, HistogramCost)
         raw_cost(T[None])  # the smoothing bandwidth fixed, shared by every offset
-
-        def refine(c: HistogramCost, T0: F64) -> tuple[F64, float, int]:
-            # the final search's compass steps, from a neighbouring offset's pose
-            ch = PoseChart(T0)
-            r = compass_search(_bounded(c, T_start, max_m, max_rad), ch, start_step=1.0,
-                               min_step=max(final_step, 0.02))
-            return ch.transform(r.s), float(r.value), r.evaluations
-
         clock = fit_clock_offset(raw_cost, T, float(clock_bound), refine)
         evals += clock.evaluations
         T = clock.T
         cost = _bounded(clock.cost, T_start, max_m, max_rad)
+    readout_fit: ProfileFit | None = None
+    if estimate_readout:
+        assert isinstance(raw_cost, HistogramCost)
+        raw_cost(T[None])  # the bandwidth fixed (a no-op after the offset's profile)
+        if clock is None:
+            readout_fit = fit_readout(raw_cost, T, readout_bound, refine)
+        else:
+            # the points' mean row over H: how much of a readout the offset found took, to
+            # start with
+            pivot = pairs.with_clock_offset(clock.value_s).mean_row_fraction(T)
+            readout_fit, clock = fit_readout_and_offset(
+                raw_cost, T, readout_bound, refine, clock.value_s,
+                pivot if np.isfinite(pivot) else 0.5, float(clock_bound))
+            evals += clock.evaluations
+        evals += readout_fit.evaluations
+        T = readout_fit.T if clock is None else clock.T
+        readout = readout_fit.value_s
     if readout > 0.0:
         # The rows were taken at the global stage's result; at the estimate (and its clock
         # offset) they moved a little. Take them there and polish with the final search's
         # steps; the clock offset stays (a pixel's worth of readout is far below its sigma).
+        # An estimated readout first gets what a given one had: the rows at the global
+        # stage's result and the local stage from there. The profile's pose searches are
+        # compass searches, which stop on the ridge of the coupled translation / pitch
+        # direction (noise-free 0.38 cm / 0.024 deg off; 0.06 cm / 0.002 deg so).
         at = pairs if clock is None else pairs.with_clock_offset(clock.value_s)
-        pairs = at.with_rolling_shutter(readout, T)
-        if clock is not None:
-            pairs = dataclasses.replace(pairs, pair_motion=None)
-        cost_cache.clear()
-        raw_cost = raw_cost_at(levels[-1], T)
-        cost = _bounded(raw_cost, T_start, max_m, max_rad)
-        if clock is not None:
-            assert isinstance(raw_cost, HistogramCost)
-            raw_cost(T[None])  # fixes the bandwidth, as for the offset's profile
-            cost = _bounded(raw_cost.with_clock_offset(clock.value_s), T_start, max_m,
-                            max_rad)
-        if final_step > 0:
-            T = polish(cost, T)
+        again = readout_fit is not None and config["optimizer"] != "none"
+        for local_first in ([True, False] if again else [False]):
+            T_rows = T_global if local_first else T
+            pairs = at.with_rolling_shutter(readout, T_rows)
+            if clock is not None:
+                pairs = dataclasses.replace(pairs, pair_motion=None)
+            cost_cache.clear()
+            raw_cost = raw_cost_at(levels[-1], T_rows)
+            cost = _bounded(raw_cost, T_start, max_m, max_rad)
+            if clock is not None or readout_fit is not None:
+                assert isinstance(raw_cost, HistogramCost)
+                raw_cost(T_rows[None])  # fixes the bandwidth, as for the profiles
+            if clock is not None:
+                assert isinstance(raw_cost, HistogramCost)
+                cost = _bounded(raw_cost.with_clock_offset(clock.value_s), T_start, max_m,
+                                max_rad)
+            if local_first:
+                T = local_stage(cost, T_global)
+            elif final_step > 0:
+                T = polish(cost, T)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
@@ -996,7 +1062,7 @@ def calibrate_scan_image(
     cov = None
     crlb: F64 | None = None
     inflation = float("nan")
-    clock_sigma = clock_sigma0 = float("nan")
+    clock_sigma = clock_sigma0 = readout_sigma = readout_sigma0 = float("nan")
     crlb_note = ""
     block_px = float(config.get("covariance_block_px", 64.0))
     if not block_px >= 1.0:
@@ -1016,7 +1082,13 @@ def calibrate_scan_image(
                     contrast_px=float(config.get("contrast_px", 0.0)),
                 )
             )
-            if clock is None:
+            if readout_fit is not None:
+                cov, crlb, inflation, sig_t, sig_t0 = readout_covariance(
+                    hc, T, readout, None if clock is None else clock.value_s, block_px)
+                readout_sigma, readout_sigma0 = float(sig_t[-1]), float(sig_t0[-1])
+                if clock is not None:
+                    clock_sigma, clock_sigma0 = float(sig_t[0]), float(sig_t0[0])
+            elif clock is None:
                 cov, crlb, inflation = _covariance(hc, T, block_px)
             else:
                 cov, crlb, inflation, clock_sigma, clock_sigma0 = clock_offset_covariance(
@@ -1070,30 +1142,29 @@ def calibrate_scan_image(
         "seconds": round(time.perf_counter() - t0, 3),
         "covariance": "CRLB (seed 002 eq. 14) times the effective-sample-size factor of "
         f"correlated votes (score scatter over {block_px:g} px image blocks)"
-        + (", the pose's marginal of the joint (pose, clock offset) information"
-           if clock is not None else "")
+        + (", the pose's marginal of the joint (pose, "
+           + ", ".join(n for n, on in (("clock offset", clock is not None),
+                                       ("readout", readout_fit is not None)) if on)
+           + ") information" if clock is not None or readout_fit is not None else "")
         + (" plus the frame jackknife's covariance" if jk is not None else "")
         if cov is not None
         else f"none: {crlb_note or 'disabled'}",
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
-    if readout > 0.0:
+    if readout > 0.0 or readout_fit is not None:
         # what the points were corrected for: the overlay, the report and the cost slices
         # apply it again (CalibrationResult.rolling_shutter_s)
         diag["rolling_shutter_s"] = readout
+    if readout_fit is not None:
+        diag["rolling_shutter_estimated"] = True
+        # the profile at the clock offset of targetless_readout's docstring
+        diag.update(_timing_diagnostics("rolling_shutter", readout_fit, readout_sigma,
+                                        readout_sigma0, jk))
     if clock is not None and motion_spread is not None:
         # camera stamp + offset = the lidar clock's time of the image
         diag["clock_offset_ms"] = round(1000.0 * clock.value_s, 3)
-        if np.isfinite(clock_sigma):
-            sigma_ms = 1000.0 * clock_sigma
-            if jk is not None and "clock_offset_sigma_ms" in jk:
-                # as for the pose: the model's variance plus the frames' spread
-                sigma_ms = float(np.hypot(sigma_ms, jk["clock_offset_sigma_ms"]))
-            diag["clock_offset_sigma_ms"] = round(sigma_ms, 3)
-            diag["clock_offset_crlb_sigma_ms"] = round(1000.0 * clock_sigma0, 3)
-        diag["clock_offset_profile"] = [[round(1000.0 * d, 3), round(v, 6)]
-                                        for d, v in sorted(clock.profile)]
+        diag.update(_timing_diagnostics("clock_offset", clock, clock_sigma, clock_sigma0, jk))
         diag["motion_spread"] = {"speed_m_s": round(motion_spread[0], 3),
                                  "turn_rate_deg_s": round(float(np.degrees(motion_spread[1])),
                                                           3)}
@@ -1117,6 +1188,22 @@ def calibrate_scan_image(
         diag["crlb_sigma_deg"] = [round(float(np.degrees(v)), 4) for v in sig0[3:]]
         diag["covariance_inflation"] = round(inflation, 2)
     return CalibrationResult(method, tuple(extr), diag, dict(config))
+
+
+def _timing_diagnostics(key: str, fit: ProfileFit, sigma_s: float, sigma0_s: float,
+                        jk: dict[str, Any] | None) -> dict[str, Any]:
+    """A timing parameter's ``{key}_sigma_ms`` (the model's sigma, plus the frame
+    jackknife's spread when it ran, as for the pose), ``{key}_crlb_sigma_ms`` (without the
+    correlation factor) and ``{key}_profile`` ([value ms, statistic] of every value tried)."""
+    out: dict[str, Any] = {}
+    if np.isfinite(sigma_s):
+        sigma_ms = 1000.0 * sigma_s
+        if jk is not None and f"{key}_sigma_ms" in jk:
+            sigma_ms = float(np.hypot(sigma_ms, jk[f"{key}_sigma_ms"]))
+        out[f"{key}_sigma_ms"] = round(sigma_ms, 3)
+        out[f"{key}_crlb_sigma_ms"] = round(1000.0 * sigma0_s, 3)
+    out[f"{key}_profile"] = [[round(1000.0 * d, 3), round(v, 6)] for d, v in sorted(fit.profile)]
+    return out
 
 
 def _calibrate_fn(statistic: str, name: str) -> CalibrateFn:
