@@ -1001,7 +1001,11 @@ def calibrate_scan_image(
     if estimate_clock:
         assert isinstance(raw_cost, HistogramCost)
         raw_cost(T[None])  # the smoothing bandwidth fixed, shared by every offset
-        clock = fit_clock_offset(raw_cost, T, float(clock_bound), refine)
+        # With the readout to estimate too, the offset at readout 0 also takes the rows'
+        # mean delay, up to the readout's bound (measured: one street in 20 peaked at the
+        # 50 ms bound for a 20 ms offset and a 30 ms readout)
+        clock = fit_clock_offset(raw_cost, T, float(clock_bound), refine,
+                                 readout_bound if estimate_readout else 0.0)
         evals += clock.evaluations
         T = clock.T
         cost = _bounded(clock.cost, T_start, max_m, max_rad)

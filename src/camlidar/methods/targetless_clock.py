@@ -79,10 +79,12 @@ def check_motion_spread(pairs: PreparedPairs) -> tuple[float, float]:
 
 
 def fit_clock_offset(
-    cost: HistogramCost, T: F64, bound_s: float, refine: Refine
+    cost: HistogramCost, T: F64, bound_s: float, refine: Refine, beyond_s: float = 0.0
 ) -> ProfileFit:
     """Peak of the offset profile over ``[-bound_s, bound_s]`` (module docstring), from
-    offset 0 where ``T`` was found.
+    offset 0 where ``T`` was found; the grid grows above ``bound_s`` by up to ``beyond_s``
+    while its top is best (a rolling shutter's mean row delay, which the offset takes while
+    the readout is taken as 0).
 
     ``cost`` must have been evaluated once (its smoothing bandwidth fixed, shared by every
     offset so that their scores compare); ``refine`` maximises one offset's cost over the
@@ -94,7 +96,8 @@ def fit_clock_offset(
             f"option clock_offset_bound_s: expected 0 < bound <= 1 s, got {bound_s!r}")
     return fit_profile(lambda d, _T: cost.with_clock_offset(d), T,
                        np.linspace(-bound_s, bound_s, _GRID), _GRID // 2, refine,
-                       "estimate_clock_offset", "offset", "clock_offset_bound_s")
+                       "estimate_clock_offset", "offset", "clock_offset_bound_s",
+                       limits=(-bound_s, bound_s + beyond_s))
 
 
 def clock_offset_covariance(

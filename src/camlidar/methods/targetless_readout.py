@@ -70,8 +70,9 @@ def readout_bound_option(value: object) -> float:
 def check_moving(pairs: PreparedPairs) -> None:
     """Raise DegenerateConfigurationError when the lidar hardly moves at any image: below
     :data:`~camlidar.methods.targetless_clock.MIN_SPEED_SPREAD` m/s and
-    :data:`~camlidar.methods.targetless_clock.MIN_TURN_SPREAD` rad/s at every pair, where a
-    readout of 0.1 s moves no point by a centimetre. ``pairs`` must carry twists."""
+    :data:`~camlidar.methods.targetless_clock.MIN_TURN_SPREAD` rad/s at every pair, where
+    even a 0.1 s readout moves the points by about a centimetre at most, against the
+    decimetres a 30 ms one moves them at street speeds. ``pairs`` must carry twists."""
     assert pairs.twist is not None
     speed = float(np.linalg.norm(pairs.twist[:, :3], axis=1).max())
     turn = float(np.linalg.norm(pairs.twist[:, 3:], axis=1).max())
