@@ -13,6 +13,12 @@ shutter; with ``estimate_clock_offset`` only; with ``rolling_shutter_s`` (the tr
 or ``--assumed`` s, a datasheet value that is off); with both. Per way: the pose's error,
 the estimated clock offset, the time.
 
+With ``--estimate`` the ways are instead: as a global shutter; the readout given; the readout
+estimated (``estimate_rolling_shutter``); the readout and the clock offset estimated. Per way
+also the estimated readout and its stated sigma: the summary sets the estimates' spread over
+the streets beside the median sigma, and counts the streets whose readout error is within
+three of its sigmas.
+
 With ``--profile R1,R2,...`` it asks instead whether the data can tell the readout: on each
 street, ``mi`` from the truth (no global stage) with each assumed readout, and the statistic
 at its result (the report's cost slice at that readout): a peak at the true readout that
@@ -20,7 +26,7 @@ stands out of the others is what an estimate of the readout would need.
 
     python benches/rolling_shutter.py [--trials 20] [--readout 0.03] [--delay 0]
         [--assumed 0.024] [--speed 5 --speed-spread 3 --yaw-rate 0 --yaw-rate-spread 0.2]
-        [--profile 0,0.01,0.02,0.025,0.03,0.035,0.04,0.05,0.06]
+        [--estimate] [--profile 0,0.01,0.02,0.025,0.03,0.035,0.04,0.05,0.06]
 """
 
 from __future__ import annotations
@@ -60,6 +66,20 @@ def _profile(ds: Any, readouts: list[float]) -> list[dict[str, float]]:
     return out
 
 
+def _readout_summary(ran: list[dict[str, Any]], name: str, true_ms: float
+                     ) -> dict[str, float] | None:
+    """The estimated readouts of one way over the streets: mean, spread, median stated
+    sigma, and how many are within three sigmas of the truth; None when not estimated."""
+    got = [(r[name]["readout_ms"], r[name]["readout_sigma_ms"]) for r in ran
+           if r[name]["readout_ms"] is not None and r[name]["readout_sigma_ms"] is not None]
+    if len(got) < 2:
+        return None
+    ms, sig = np.array(got).T
+    return {"mean_ms": float(ms.mean()), "std_ms": float(ms.std(ddof=1)),
+            "median_sigma_ms": float(np.median(sig)),
+            "within_3_sigma": int(np.sum(np.abs(ms - true_ms) < 3.0 * sig))}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--trials", type=int, default=20, help="simulated streets")
@@ -72,6 +92,8 @@ def main() -> int:
     ap.add_argument("--speed-spread", type=float, default=3.0, help="m/s")
     ap.add_argument("--yaw-rate", type=float, default=0.0, help="rad/s")
     ap.add_argument("--yaw-rate-spread", type=float, default=0.2, help="rad/s")
+    ap.add_argument("--estimate", action="store_true",
+                    help="the readout estimated (alone and with the clock offset) instead")
     ap.add_argument("--profile", default=None,
                     help="comma-separated assumed readouts, s: the statistic's profile instead")
     ap.add_argument("--out", default="rolling_shutter.json", help="JSON file name in benches/out")
@@ -85,6 +107,14 @@ def main() -> int:
         "readout": {"rolling_shutter_s": assumed},
         "readout + clock": {"rolling_shutter_s": assumed, "estimate_clock_offset": True},
     }
+    if args.estimate:
+        ways = {
+            "global shutter": {},
+            "readout given": {"rolling_shutter_s": assumed},
+            "readout est.": {"estimate_rolling_shutter": True},
+            "readout+clock est.": {"estimate_rolling_shutter": True,
+                                   "estimate_clock_offset": True},
+        }
     print(f"readout {1000 * args.readout:.1f} ms (option {1000 * assumed:.1f} ms), delay "
           f"{1000 * args.delay:+.1f} ms, speed {args.speed} +- {args.speed_spread} m/s, turn "
           f"rate {args.yaw_rate} +- {args.yaw_rate_spread} rad/s, {args.scans} stops")
@@ -120,11 +150,15 @@ def main() -> int:
                     continue
                 seconds = time.perf_counter() - t0
                 rot, tr, axes = pose_error(res.primary.T, T_true)
+                estimate = res.rolling_shutter_estimate_ms()
                 row[name] = {"rot_deg": rot, "trans_cm": tr, "axes": axes, "seconds": seconds,
-                             "clock_offset_ms": res.diagnostics.get("clock_offset_ms")}
+                             "clock_offset_ms": res.diagnostics.get("clock_offset_ms"),
+                             "readout_ms": None if estimate is None else estimate[0],
+                             "readout_sigma_ms": None if estimate is None else estimate[1]}
                 clock = res.diagnostics.get("clock_offset_ms")
-                line.append(f"{rot:.3f} / {tr:5.2f}" + ("" if clock is None
-                                                        else f" ({clock:+.1f} ms)"))
+                line.append(f"{rot:.3f} / {tr:5.2f}"
+                            + ("" if clock is None else f" ({clock:+.1f} ms)")
+                            + ("" if estimate is None else f" [{estimate[0]:.1f} ms]"))
             rows.append(row)
             print(f"  {seed:3d} | " + " | ".join(line), flush=True)
     summary: dict[str, Any] = {}
@@ -153,6 +187,7 @@ def main() -> int:
             "refused": len(rows) - len(ran),
             "clock_offset_ms_mean_std": ([float(np.mean(clocks)), float(np.std(clocks, ddof=1))]
                                          if len(clocks) > 1 else None),
+            "readout": _readout_summary(ran, name, 1000.0 * args.readout),
         }
         s = summary[name]
         print(f"  {name:15s}: median {s['median_rot_deg']:.3f} deg / {s['median_trans_cm']:.2f}"
@@ -160,7 +195,10 @@ def main() -> int:
               f"cm {s['within_0.2deg_3cm']}, mean rho_z {s['mean_rho_z_cm']:+.2f} cm, "
               f"{s['median_seconds']:.1f} s"
               + ("" if s["clock_offset_ms_mean_std"] is None else
-                 ", clock offset {:+.2f} +- {:.2f} ms".format(*s["clock_offset_ms_mean_std"])))
+                 ", clock offset {:+.2f} +- {:.2f} ms".format(*s["clock_offset_ms_mean_std"]))
+              + ("" if s["readout"] is None else
+                 ", readout {mean_ms:.2f} +- {std_ms:.2f} ms (median sigma {median_sigma_ms:.2f}"
+                 " ms, {within_3_sigma} within 3 sigma)".format(**s["readout"])))
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
     out = Path(__file__).resolve().parent / "out" / args.out
     out.parent.mkdir(exist_ok=True)
