@@ -19,6 +19,7 @@ from camlidar.errors import CalibrationError, DegenerateConfigurationError, Inpu
 from camlidar.io.calibration_file import load_result, save_result
 from camlidar.io.dataset import write_dataset
 from camlidar.methods.registry import get_method, resolve_config
+from camlidar.methods.targetless import calibrate_scan_image
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
@@ -158,6 +159,10 @@ def test_the_edge_method_and_still_data_are_refused(tmp_path: Path,
     with pytest.raises(InputFormatError, match="no option 'estimate_rolling_shutter'"):
         m.calibrate(still.observations, resolve_config(m, {"estimate_rolling_shutter": True}),
                     None)
+    # nor through the pipeline's own entry point
+    cfg = {**resolve_config(m, {}), "estimate_rolling_shutter": True}
+    with pytest.raises(InputFormatError, match="estimate_rolling_shutter: for mi, chi2 and nid"):
+        calibrate_scan_image(still.observations, "edge", cfg, None, "edge")
     with pytest.raises(InputFormatError, match="estimate_rolling_shutter: the data do not "
                                                "carry the lidar's motion"):
         mi_from_truth(still, estimate_rolling_shutter=True)

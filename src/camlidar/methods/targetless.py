@@ -658,14 +658,7 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option contrast_px: expected >= 0 (0 = plain grey), got {config['contrast_px']!r}"
         )
-    estimate_clock = config.get("estimate_clock_offset", False)
-    if not isinstance(estimate_clock, bool):
-        raise InputFormatError(
-            f"option estimate_clock_offset: expected true or false, got {estimate_clock!r}"
-        )
-    if estimate_clock and statistic == "edge":
-        raise InputFormatError("option estimate_clock_offset: for mi, chi2 and nid (the "
-                               "histogram statistics' profile and information)")
+    estimate_clock = _estimate_option(config, "estimate_clock_offset", statistic)
     clock_bound = config.get("clock_offset_bound_s", 0.05)
     if (isinstance(clock_bound, bool) or not isinstance(clock_bound, (int, float))
             or not 0.0 < float(clock_bound) <= 1.0):
@@ -673,14 +666,7 @@ def calibrate_scan_image(
             f"option clock_offset_bound_s: expected 0 < seconds <= 1, got {clock_bound!r}"
         )
     readout = readout_option(config.get("rolling_shutter_s", 0.0))
-    estimate_readout = config.get("estimate_rolling_shutter", False)
-    if not isinstance(estimate_readout, bool):
-        raise InputFormatError(
-            f"option estimate_rolling_shutter: expected true or false, got {estimate_readout!r}"
-        )
-    if estimate_readout and statistic == "edge":
-        raise InputFormatError("option estimate_rolling_shutter: for mi, chi2 and nid (the "
-                               "histogram statistics' profile and information)")
+    estimate_readout = _estimate_option(config, "estimate_rolling_shutter", statistic)
     if estimate_readout and readout > 0.0:
         raise InputFormatError("options rolling_shutter_s and estimate_rolling_shutter: give "
                                "the readout or estimate it, not both")
@@ -1192,6 +1178,18 @@ def calibrate_scan_image(
         diag["crlb_sigma_deg"] = [round(float(np.degrees(v)), 4) for v in sig0[3:]]
         diag["covariance_inflation"] = round(inflation, 2)
     return CalibrationResult(method, tuple(extr), diag, dict(config))
+
+
+def _estimate_option(config: Mapping[str, Any], name: str, statistic: str) -> bool:
+    """A timing parameter's ``estimate_...`` option: a boolean, and only for the histogram
+    statistics, whose profile and information estimate it. Raises InputFormatError."""
+    value = config.get(name, False)
+    if not isinstance(value, bool):
+        raise InputFormatError(f"option {name}: expected true or false, got {value!r}")
+    if value and statistic == "edge":
+        raise InputFormatError(f"option {name}: for mi, chi2 and nid (the histogram "
+                               "statistics' profile and information)")
+    return value
 
 
 def _timing_diagnostics(key: str, fit: ProfileFit, sigma_s: float, sigma0_s: float,
