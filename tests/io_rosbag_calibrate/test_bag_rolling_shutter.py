@@ -17,13 +17,13 @@ from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result
 
 
-def _calibrate_drive(tmp_path: Path, option: str
+def _calibrate_drive(tmp_path: Path, *options: str
                      ) -> tuple[CalibrationResult, NDArray[np.float64]]:
-    """``camlidar calibrate mi`` with ``option`` on the drive's bag read with odometry: the
+    """``camlidar calibrate mi`` with ``options`` on the drive's bag read with odometry: the
     result and its (rho, phi) error against the truth."""
     ds, bag = straight_drive_bag(tmp_path / "run", rolling_shutter=0.03)
     out = tmp_path / "r.yaml"
-    assert main(["calibrate", "mi", str(bag), option, "--camera-topic", cam_topics(0)[0],
+    assert main(["calibrate", "mi", str(bag), *options, "--camera-topic", cam_topics(0)[0],
                  "--lidar-topic", CLOUD, "--odometry-topic", ODOM, "-o", str(out)]) == 0
     res = load_result(out)
     return res, se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
@@ -46,7 +46,9 @@ def test_the_readout_estimated_from_a_bag(tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     # The same drive, the readout not given: estimate_rolling_shutter finds it with the
     # pose, from the velocities the odometry gives at the images. Measured: 28.7 +- 2.3 ms,
-    # the pose (0.34, -0.44, -0.31) cm / 0.033 deg from the truth.
+    # the pose (0.34, -0.44, -0.31) cm / 0.033 deg from the truth. The global stage matters:
+    # without it (global_search=false, from the bag's nominal) the readout came out at
+    # 50.7 +- 2.4 ms.
     res, err = _calibrate_drive(tmp_path, "estimate_rolling_shutter=true")
     estimate = res.rolling_shutter_estimate_ms()
     assert estimate is not None and estimate[1] is not None

@@ -16,6 +16,7 @@ from targetless_support import mi_from_truth, rolling_street
 from camlidar.cli.main import main
 from camlidar.costs.scan_image_cost import HistogramCost, prepare_pairs
 from camlidar.errors import CalibrationError, DegenerateConfigurationError, InputFormatError
+from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result, save_result
 from camlidar.io.dataset import write_dataset
 from camlidar.methods.registry import get_method, resolve_config
@@ -39,24 +40,6 @@ def rolling() -> SimulatedDataset:
 def _readout_ms(diag: dict[str, Any]) -> tuple[float, float]:
     assert diag["rolling_shutter_estimated"] is True
     return 1000.0 * diag["rolling_shutter_s"], diag["rolling_shutter_sigma_ms"]
-
-
-def test_the_readout_is_found_with_the_pose(rolling: SimulatedDataset) -> None:
-    # measured: 30.37 +- 1.40 ms, the pose 0.21 cm / 0.010 deg off (as a global shutter
-    # 8.9 cm along the optical axis; with the readout given 0.07 cm)
-    err, diag = mi_from_truth(rolling, estimate_rolling_shutter=True)
-    readout, sigma = _readout_ms(diag)
-    assert abs(readout - 30.0) < 3.0 * sigma and 0.3 < sigma < 4.0
-    assert np.all(np.abs(err[:3]) < 0.6) and np.all(np.abs(err[3:]) < 0.03)
-    # the profile's best readout is the estimate, and it fell off on both sides
-    profile = np.array(diag["rolling_shutter_profile"])
-    assert profile[np.argmax(profile[:, 1]), 0] == pytest.approx(readout, abs=1e-3)
-    assert profile[0, 1] < profile[:, 1].max() - 5e-3
-    assert profile[-1, 0] == pytest.approx(100.0) and profile[-1, 1] < profile[:, 1].max()
-    # the pose's covariance holds what not knowing the readout costs: wider than given
-    _, given = mi_from_truth(rolling, rolling_shutter_s=READOUT)
-    assert diag["sigma_mm"][2] > given["sigma_mm"][2]
-    assert "readout) information" in diag["covariance"]
 
 
 def test_noise_free_the_readout_is_the_true_one() -> None:
@@ -112,32 +95,47 @@ def test_the_cost_s_readout_moves_the_same_points_as_the_pairs_(rolling: Simulat
     assert 0.5 < pairs.mean_row_fraction(T) < 0.9
 
 
-def test_the_command_prints_it_and_evaluate_compares_it(
+def test_the_readout_is_found_with_the_pose_and_the_command_says_so(
     rolling: SimulatedDataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    # The command started at the truth (--init, no global stage). Measured: 30.37 +- 1.40
+    # ms, the pose 0.21 cm / 0.010 deg off (as a global shutter 8.9 cm along the optical
+    # axis; with the readout given 0.07 cm).
     folder = write_dataset("scan-image", rolling.observations, tmp_path / "ds")
+    truth = save_result(rolling.truth, tmp_path / "t.yaml")
     out = tmp_path / "r.yaml"
     assert main(["calibrate", "mi", str(folder), "estimate_rolling_shutter=true",
-                 "-o", str(out)]) == 0
+                 "global_search=false", "--init", str(truth), "-o", str(out)]) == 0
     shown = capsys.readouterr().out
     res = load_result(out)
     estimate = res.rolling_shutter_estimate_ms()
     assert estimate is not None and estimate[1] is not None
-    assert (f"rolling shutter: {estimate[0]:.1f} +- {estimate[1]:.1f} ms readout, estimated"
-            in shown)
-    assert abs(estimate[0] - 30.0) < 3.0 * estimate[1]
+    readout, sigma = estimate
+    assert f"rolling shutter: {readout:.1f} +- {sigma:.1f} ms readout, estimated" in shown
+    assert abs(readout - 30.0) < 3.0 * sigma and 0.3 < sigma < 4.0
+    xi = se3.se3_log(res.primary.T @ se3.inverse(rolling.truth.primary.T))
+    assert np.all(np.abs(xi[:3]) < 0.006) and np.all(np.degrees(np.abs(xi[3:])) < 0.03)
+    # the profile's best readout is the estimate, and it fell off on both sides
+    diag = dict(res.diagnostics)
+    profile = np.array(diag["rolling_shutter_profile"])
+    assert profile[np.argmax(profile[:, 1]), 0] == pytest.approx(readout, abs=1e-3)
+    assert profile[0, 1] < profile[:, 1].max() - 5e-3
+    assert profile[-1, 0] == pytest.approx(100.0) and profile[-1, 1] < profile[:, 1].max()
+    # the pose's covariance holds what not knowing the readout costs: wider than given
+    _, given = mi_from_truth(rolling, rolling_shutter_s=READOUT)
+    assert diag["sigma_mm"][2] > given["sigma_mm"][2]
+    assert "readout) information" in diag["covariance"]
     # the overlay, the report and the export read it as they read a given readout
-    assert res.rolling_shutter_s() == pytest.approx(estimate[0] / 1000.0)
-    truth = save_result(rolling.truth, tmp_path / "t.yaml")
+    assert res.rolling_shutter_s() == pytest.approx(readout / 1000.0)
     assert main(["evaluate", str(out), "--truth", str(truth)]) == 0
-    assert (f"rolling shutter: {estimate[0]:.2f} ms readout against 30.00 ms readout (error "
-            f"{estimate[0] - 30.0:+.2f} ms") in capsys.readouterr().out
+    assert (f"rolling shutter: {readout:.2f} ms readout against 30.00 ms readout (error "
+            f"{readout - 30.0:+.2f} ms") in capsys.readouterr().out
     assert main(["evaluate", str(out), "--truth", str(truth), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["rolling_shutter_error_ms"] == pytest.approx(estimate[0] - 30.0)
+    assert doc["rolling_shutter_error_ms"] == pytest.approx(readout - 30.0)
     # a given readout is not an estimate
-    given = dataclasses.replace(res, diagnostics={"rolling_shutter_s": READOUT})
-    assert given.rolling_shutter_estimate_ms() is None
+    given_result = dataclasses.replace(res, diagnostics={"rolling_shutter_s": READOUT})
+    assert given_result.rolling_shutter_estimate_ms() is None
 
 
 @pytest.mark.parametrize("options, match", [
