@@ -1010,7 +1010,10 @@ def calibrate_scan_image(
                 pivot if np.isfinite(pivot) else 0.5, float(clock_bound))
             evals += clock.evaluations
         evals += readout_fit.evaluations
-        T = readout_fit.T if clock is None else clock.T
+        last = readout_fit if clock is None else clock
+        # the cost at the fit: what the statistic is taken on when the readout found is 0
+        # (a readout above 0 takes its rows again below)
+        T, cost = last.T, _bounded(last.cost, T_start, max_m, max_rad)
         readout = readout_fit.value_s
     if readout > 0.0:
         # The rows were taken at the global stage's result; at the estimate (and its clock
