@@ -91,10 +91,8 @@ def fit_readout(cost: HistogramCost, T: F64, bound_s: float, refine: Refine) -> 
     with its bandwidth fixed (evaluated once); each readout's rows are taken at the pose its
     search starts from (its neighbour's). Raises CalibrationError when the peak is at
     ``bound_s``."""
-    return fit_profile(lambda R, T_from: cost.with_rolling_shutter(R, T_from), T,
-                       np.linspace(0.0, bound_s, _GRID), 0, refine,
-                       "estimate_rolling_shutter", "readout", "rolling_shutter_bound_s",
-                       open_low=True)
+    return _readout_profile(lambda R, T_from: cost.with_rolling_shutter(R, T_from), T,
+                            np.linspace(0.0, bound_s, _GRID), 0, refine, bound_s)
 
 
 def fit_readout_and_offset(
@@ -119,9 +117,8 @@ def fit_readout_and_offset(
         return lambda R, T_from: cost.with_clock_offset(o0 - slope * (R - R0)
                                                         ).with_rolling_shutter(R, T_from)
 
-    readout = fit_profile(along(offset_s, 0.0, pivot), T, np.linspace(0.0, bound_s, _GRID), 0,
-                          refine, "estimate_rolling_shutter", "readout",
-                          "rolling_shutter_bound_s", open_low=True)
+    readout = _readout_profile(along(offset_s, 0.0, pivot), T,
+                               np.linspace(0.0, bound_s, _GRID), 0, refine, bound_s)
     R1 = readout.value_s
     clock = _offset_at(cost, readout.T, R1, offset_s - pivot * R1, refine, offset_bound_s)
     if R1 < _MIN_SECANT:
@@ -129,14 +126,20 @@ def fit_readout_and_offset(
     pivot = (offset_s - clock.value_s) / R1
     lo = max(R1 - _READOUT_SPAN, 0.0)
     grid = np.linspace(lo, min(lo + 2 * _READOUT_SPAN, bound_s), 5)
-    readout = fit_profile(along(clock.value_s, R1, pivot), clock.T, grid,
-                          int(np.argmin(np.abs(grid - R1))), refine,
-                          "estimate_rolling_shutter", "readout", "rolling_shutter_bound_s",
-                          limits=(0.0, bound_s), open_low=True)
+    readout = _readout_profile(along(clock.value_s, R1, pivot), clock.T, grid,
+                               int(np.argmin(np.abs(grid - R1))), refine, bound_s)
     R2 = readout.value_s
     clock = _offset_at(cost, readout.T, R2, clock.value_s - pivot * (R2 - R1), refine,
                        offset_bound_s)
     return readout, clock
+
+
+def _readout_profile(cost_at: CostAt, T: F64, grid: F64, start: int, refine: Refine,
+                     bound_s: float) -> ProfileFit:
+    """:func:`~camlidar.methods.targetless_profile.fit_profile` of a readout over ``grid``
+    within ``[0, bound_s]``: 0 is the readout's own bound (open), ``bound_s`` the search's."""
+    return fit_profile(cost_at, T, grid, start, refine, "estimate_rolling_shutter", "readout",
+                       "rolling_shutter_bound_s", limits=(0.0, bound_s), open_low=True)
 
 
 def _offset_at(cost: HistogramCost, T: F64, readout_s: float, offset_s: float,
