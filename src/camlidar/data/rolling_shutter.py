@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -56,18 +57,26 @@ def camera_rows(T_cam_lidar: ArrayLike, camera: Any, P: F64) -> F64:
     """(N, 3) lidar points -> (N,) rows of the image of ``camera`` (a model of
     :mod:`camlidar.geometry.camera`, distortion included: the sensor's own rows) under the
     (3, 4) or (4, 4) ``T_cam_lidar``; NaN for points not in front of the camera."""
-    T = np.asarray(T_cam_lidar, dtype=np.float64)
-    R, t = T[:3, :3], T[:3, 3]
-    # written out: a skinny (N, 3) @ (3, 3) product is many times slower under a
-    # multi-threaded BLAS
-    x, y, z = (R[i, 0] * P[:, 0] + R[i, 1] * P[:, 1] + R[i, 2] * P[:, 2] + t[i]
-               for i in range(3))
-    front = z > _Z_MIN
+    T = np.ascontiguousarray(np.asarray(T_cam_lidar, dtype=np.float64)[:3])
+    P_cam = np.empty((P.shape[0], 3))
+    _transform_kernel(T, np.ascontiguousarray(P, dtype=np.float64), P_cam)
+    front = P_cam[:, 2] > _Z_MIN
+    if front.all():
+        return np.asarray(camera.project(P_cam), dtype=np.float64)[:, 1]
     v = np.full(P.shape[0], np.nan)
     if front.any():
-        Pc = np.column_stack([x[front], y[front], z[front]])
-        v[front] = np.asarray(camera.project(Pc), dtype=np.float64)[:, 1]
+        v[front] = np.asarray(camera.project(P_cam[front]), dtype=np.float64)[:, 1]
     return v
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _transform_kernel(T: F64, P: F64, out: F64) -> None:
+    """out[i] = T[:, :3] @ P[i] + T[:, 3] for (3, 4) ``T`` and (N, 3) ``P``: one pass, where a
+    skinny (N, 3) @ (3, 3) product is many times slower under a multi-threaded BLAS."""
+    for i in range(P.shape[0]):
+        x, y, z = P[i, 0], P[i, 1], P[i, 2]
+        for r in range(3):
+            out[i, r] = T[r, 0] * x + T[r, 1] * y + T[r, 2] * z + T[r, 3]
 
 
 def row_delays(v: ArrayLike, height: int, readout_s: float) -> F64:
@@ -87,41 +96,65 @@ def move_by_twist(P: ArrayLike, twist: ArrayLike, dt: ArrayLike) -> F64:
     velocity ``twist = (v, omega)``, m/s and rad/s in the lidar frame), vectorised over the
     points; ``dt`` is (N,) seconds or a scalar.
     """
-    p = np.asarray(P, dtype=np.float64)
-    return _TwistMotion(p, twist).moved(np.broadcast_to(np.asarray(dt, dtype=np.float64),
-                                                        p.shape[:1]))
+    p = np.ascontiguousarray(P, dtype=np.float64)
+    delays = np.ascontiguousarray(np.broadcast_to(np.asarray(dt, dtype=np.float64),
+                                                  p.shape[:1]))
+    return _moved(p, _twist(twist), delays)
 
 
-class _TwistMotion:
-    """:func:`move_by_twist` of fixed points and twist for any delays: the rotation axis is
-    the twist's, so the cross products are taken once and each delay only scales them."""
+def _twist(twist: ArrayLike) -> F64:
+    """A twist ``(v, omega)`` as a (6,) float64 array."""
+    return np.ascontiguousarray(twist, dtype=np.float64).reshape(6)
 
-    def __init__(self, p: F64, twist: ArrayLike) -> None:
-        xi = np.asarray(twist, dtype=np.float64).reshape(6)
-        self.p, self.v = p, xi[:3]
-        self.speed = float(np.linalg.norm(xi[3:]))
-        if self.speed > 0.0:
-            k = xi[3:] / self.speed
-            self.kp = np.cross(k, p)
-            self.kkp = np.cross(k, self.kp)
-            self.kv = np.cross(k, self.v)
-            self.kkv = np.cross(k, self.kv)
 
-    def moved(self, dt: F64) -> F64:
-        """(N,) delays -> (N, 3) points, ``se3_exp(-dt[i] * twist) @ p_i``."""
-        if self.speed == 0.0:
-            return self.p - dt[:, None] * self.v
-        a = -dt * self.speed  # signed angle of each point's rotation about the axis
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _move_kernel(p: F64, dt: F64, xi: F64, out: F64) -> None:
+    """out[i] = se3_exp(-dt[i] * xi) @ p[i] for (N, 3) ``p``, (N,) ``dt``, twist ``xi``.
+
+    One pass over the points (numpy's version made some twenty (N,) temporaries a call). The
+    rotation axis ``k`` is the twist's, so ``se3_exp`` is Rodrigues' formula about it with
+    angle ``a = -dt * |omega|``: ``p + sin a (k x p) + (1 - cos a) k x (k x p)``, plus the
+    translation ``V (-dt v)``, ``V = I + (1 - cos a)/a K + (a - sin a)/a K^2``.
+    """
+    v0, v1, v2 = xi[0], xi[1], xi[2]
+    w0, w1, w2 = xi[3], xi[4], xi[5]
+    speed = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    n = p.shape[0]
+    if speed == 0.0:
+        for i in range(n):
+            out[i, 0] = p[i, 0] - dt[i] * v0
+            out[i, 1] = p[i, 1] - dt[i] * v1
+            out[i, 2] = p[i, 2] - dt[i] * v2
+        return
+    k0, k1, k2 = w0 / speed, w1 / speed, w2 / speed
+    # k x v and k x (k x v): the same for every point
+    kv0, kv1, kv2 = k1 * v2 - k2 * v1, k2 * v0 - k0 * v2, k0 * v1 - k1 * v0
+    kkv0, kkv1, kkv2 = k1 * kv2 - k2 * kv1, k2 * kv0 - k0 * kv2, k0 * kv1 - k1 * kv0
+    for i in range(n):
+        x, y, z = p[i, 0], p[i, 1], p[i, 2]
+        a = -dt[i] * speed
         s, c = np.sin(a), np.cos(a)
-        # exp's translation V @ (-dt v), V = I + (1 - cos a)/a K + (a - sin a)/a K^2; its
-        # series below 1e-4 rad, where the closed form loses digits
-        small = np.abs(a) < 1e-4
-        a_safe = np.where(small, 1.0, a)
-        a2 = a * a  # not a**n: numpy's power of negative bases is ~30x slower
-        c1 = np.where(small, a * (0.5 - a2 / 24.0), (1.0 - c) / a_safe)
-        c2 = np.where(small, a2 * (1.0 / 6.0 - a2 / 120.0), (a - s) / a_safe)
-        t = -dt[:, None] * (self.v + c1[:, None] * self.kv + c2[:, None] * self.kkv)
-        return self.p + s[:, None] * self.kp + (1.0 - c)[:, None] * self.kkp + t
+        a2 = a * a
+        # the series below 1e-4 rad, where the closed form loses digits
+        if abs(a) < 1e-4:
+            c1 = a * (0.5 - a2 / 24.0)
+            c2 = a2 * (1.0 / 6.0 - a2 / 120.0)
+        else:
+            c1 = (1.0 - c) / a
+            c2 = (a - s) / a
+        kp0, kp1, kp2 = k1 * z - k2 * y, k2 * x - k0 * z, k0 * y - k1 * x
+        kkp0, kkp1, kkp2 = k1 * kp2 - k2 * kp1, k2 * kp0 - k0 * kp2, k0 * kp1 - k1 * kp0
+        oc = 1.0 - c
+        out[i, 0] = x + s * kp0 + oc * kkp0 - dt[i] * (v0 + c1 * kv0 + c2 * kkv0)
+        out[i, 1] = y + s * kp1 + oc * kkp1 - dt[i] * (v1 + c1 * kv1 + c2 * kkv1)
+        out[i, 2] = z + s * kp2 + oc * kkp2 - dt[i] * (v2 + c1 * kv2 + c2 * kkv2)
+
+
+def _moved(p: F64, xi: F64, dt: F64) -> F64:
+    """(N, 3) points, twist, (N,) delays -> (N, 3) ``se3_exp(-dt[i] * xi) @ p_i``."""
+    out = np.empty_like(p)
+    _move_kernel(p, dt, xi, out)
+    return out
 
 
 def points_at_row_times(
@@ -138,9 +171,9 @@ def points_at_row_times(
     the row times are iterated (:data:`ROW_ITERATIONS` passes), each point moved from its
     original position by :func:`move_by_twist` with its :func:`row_delays` delay.
     """
-    p = np.asarray(P, dtype=np.float64)
-    motion = _TwistMotion(p, twist)
+    p = np.ascontiguousarray(P, dtype=np.float64)
+    xi = _twist(twist)
     out = p
     for _ in range(ROW_ITERATIONS):
-        out = motion.moved(row_delays(rows_of(out), height, readout_s))
+        out = _moved(p, xi, row_delays(rows_of(out), height, readout_s))
     return out
