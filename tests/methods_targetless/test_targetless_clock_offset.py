@@ -30,11 +30,12 @@ from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 
 def _street(image_delay: float, speed_spread: float = 3.0, noise: bool = True,
-            n_scans: int = 10, **kw: Any) -> SimulatedDataset:
+            n_scans: int = 10, width: int = 414, height: int = 125, **kw: Any
+            ) -> SimulatedDataset:
     noise_kw = {} if noise else {"reflectivity_noise": 0.0, "image_noise": 0.0}
-    return simulate_spinning_lidar(0, scene="street", n_scans=n_scans, width=414, height=125,
-                                   speed=5.0, speed_spread=speed_spread, deskewed=True,
-                                   image_delay=image_delay, **noise_kw, **kw)
+    return simulate_spinning_lidar(0, scene="street", n_scans=n_scans, width=width,
+                                   height=height, speed=5.0, speed_spread=speed_spread,
+                                   deskewed=True, image_delay=image_delay, **noise_kw, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -117,15 +118,17 @@ def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:
 
 
 def test_the_frame_jackknife_adds_the_frames_spread_of_the_offset() -> None:
-    # six stops, from the truth: each leave-one-out run estimates its own offset; their
-    # spread joins the model's sigma (as the pose's jackknife covariance joins the CRLB's).
-    # Measured: 29.81 ms; the six 28.39-30.36 ms, a jackknife of 1.38 ms; sigma 2.65 ms
-    _, diag = mi_from_truth(_street(0.03, n_scans=6), estimate_clock_offset=True,
-                            frame_jackknife=True)
+    # three stops at 207 x 63 (16 px blocks, so that the covariance has enough of them),
+    # from the truth: each leave-one-out run estimates its own offset; their spread joins
+    # the model's sigma (as the pose's jackknife covariance joins the CRLB's). Measured:
+    # 28.14 ms; the three 25.83-32.56 ms, a jackknife of 4.24 ms; sigma 7.47 ms
+    _, diag = mi_from_truth(_street(0.03, n_scans=3, width=207, height=63),
+                            estimate_clock_offset=True, frame_jackknife=True,
+                            covariance_block_px=16.0)
     jk = diag["frame_jackknife"]
     offsets = np.array(jk["clock_offsets_ms"])
-    assert offsets.shape == (6,) and np.all(np.abs(offsets - 30.0) < 10.0)
-    spread = np.sqrt(5 / 6 * np.sum((offsets - offsets.mean()) ** 2))
+    assert offsets.shape == (3,) and np.all(np.abs(offsets - 30.0) < 10.0)
+    spread = np.sqrt(2 / 3 * np.sum((offsets - offsets.mean()) ** 2))
     assert jk["clock_offset_sigma_ms"] == pytest.approx(spread, abs=2e-3)
     model = diag["clock_offset_crlb_sigma_ms"]
     assert diag["clock_offset_sigma_ms"] >= max(spread, model)

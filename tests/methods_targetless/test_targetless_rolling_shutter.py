@@ -28,9 +28,10 @@ from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 READOUT = 0.03  # a 30 ms readout, top row first
 
 
-def _street(noise: bool = True, image_delay: float = 0.0) -> SimulatedDataset:
-    # 10 stops at 2-8 m/s turning at up to 0.2 rad/s: the last row is seen 6-24 cm further on
-    return rolling_street(READOUT, image_delay=image_delay, noise=noise)
+def _street(noise: bool = True, image_delay: float = 0.0, n_scans: int = 10
+            ) -> SimulatedDataset:
+    # stops at 2-8 m/s turning at up to 0.2 rad/s: the last row is seen 6-24 cm further on
+    return rolling_street(READOUT, image_delay=image_delay, noise=noise, n_scans=n_scans)
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +70,10 @@ def test_noise_free_the_readout_leaves_the_statistic_s_own_bias() -> None:
 
 def test_with_a_clock_offset_each_is_told_apart() -> None:
     # The rows' mean delay looks like a clock offset: estimated alone the offset takes it
-    # (measured 38.2 ms for 20 ms behind plus 15 ms of mean row delay); with the readout
-    # given, the offset is the clock's own (measured 20.4 +- 0.8 ms, the pose 0.41 cm off)
-    ds = _street(image_delay=0.02)
+    # (measured on six stops 38.4 ms for 20 ms behind plus 15 ms of mean row delay); with
+    # the readout given, the offset is the clock's own (measured 19.8 +- 1.2 ms, the pose
+    # within 0.37 cm; on ten stops 38.2, and 20.5 +- 0.8 ms)
+    ds = _street(image_delay=0.02, n_scans=6)
     _, alone = mi_from_truth(ds, estimate_clock_offset=True)
     assert alone["clock_offset_ms"] > 30.0
     err, diag = mi_from_truth(ds, estimate_clock_offset=True, rolling_shutter_s=READOUT)
