@@ -20,6 +20,7 @@ from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.io.calibration_file import load_result, save_result
 from camlidar.io.dataset import load_dataset, write_dataset
+from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.camera_sim import render
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.scene import street_scene
@@ -47,6 +48,20 @@ def test_the_readout_brings_the_pose_back(rolling: SimulatedDataset) -> None:
     err, diag = mi_from_truth(rolling, rolling_shutter_s=READOUT)
     assert np.all(np.abs(err[:3]) < 0.5) and np.all(np.abs(err[3:]) < 0.03)
     assert diag["rolling_shutter_s"] == READOUT
+
+
+def test_without_an_optimizer_the_readout_moves_no_pose(rolling: SimulatedDataset) -> None:
+    # optimizer none keeps the start, a readout given or not: the final search that follows
+    # the rows taken again polishes nothing either
+    start = rolling.truth.primary.T @ se3.se3_exp(np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.002]))
+    obs = dataclasses.replace(rolling.observations, nominal=start)
+    m = get_method("mi")
+    for readout in (0.0, READOUT):
+        cfg = resolve_config(m, {"global_search": False, "optimizer": "none",
+                                 "covariance": False, "rolling_shutter_s": readout})
+        res = m.calibrate(obs, cfg, None)
+        np.testing.assert_allclose(res.primary.T, start, rtol=0, atol=1e-12)
+        assert res.rolling_shutter_s() == readout
 
 
 def test_a_stereo_rig_takes_each_camera_s_rows() -> None:

@@ -1042,7 +1042,8 @@ def calibrate_scan_image(
                                 max_rad)
             if local_first:
                 T = local_stage(cost, T_global)
-            elif final_step > 0:
+            elif final_step > 0 and config["optimizer"] != "none":
+                # without an optimizer the local stage polishes nothing either
                 T = polish(cost, T)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
