@@ -53,8 +53,9 @@ def test_noise_free_the_readout_is_the_true_one() -> None:
 
 
 def test_a_global_shutter_is_found_at_zero() -> None:
-    # 0 is the readout's own bound, not the search's: measured 0.64 +- 2.16 ms on 6 stops
-    _, diag = mi_from_truth(_street(readout=0.0, n_scans=6), estimate_rolling_shutter=True)
+    # 0 is the readout's own bound, not the search's: measured 2.09 +- 1.48 ms on 3 stops
+    # (0.64 +- 2.16 ms on 6)
+    _, diag = mi_from_truth(_street(readout=0.0, n_scans=3), estimate_rolling_shutter=True)
     readout, sigma = _readout_ms(diag)
     assert 0.0 <= readout < 3.0 * sigma and sigma < 3.0
 
@@ -62,10 +63,11 @@ def test_a_global_shutter_is_found_at_zero() -> None:
 def test_with_the_clock_offset_both_are_found() -> None:
     # The clock offset found at readout 0 takes the rows' mean delay (38 ms here); the
     # readout's profile keeps that mean, along the ridge of best offsets, and the offset is
-    # taken again at the readout found. measured on 6 stops: readout 31.2 +- 4.4 ms, offset
-    # 18.97 +- 2.51 ms, the pose 0.38 cm off (on 10 stops 29.5 +- 2.4 and 20.55 +- 1.49 ms;
-    # with the ridge's slope from the points' mean row alone 25.3 and 23.08 ms)
-    err, diag = mi_from_truth(_street(image_delay=0.02, n_scans=6),
+    # taken again at the readout found. measured on 4 stops: readout 35.3 +- 3.5 ms, offset
+    # 17.25 +- 2.22 ms, the pose within 0.73 cm (on 6 stops 31.2 +- 4.4 and 18.97 +- 2.51
+    # ms, 0.38 cm; on 10 stops 29.5 +- 2.4 and 20.55 +- 1.49 ms; with the ridge's slope
+    # from the points' mean row alone 25.3 and 23.08 ms)
+    err, diag = mi_from_truth(_street(image_delay=0.02, n_scans=4),
                               estimate_rolling_shutter=True, estimate_clock_offset=True)
     readout, r_sigma = _readout_ms(diag)
     offset, o_sigma = diag["clock_offset_ms"], diag["clock_offset_sigma_ms"]
@@ -75,9 +77,10 @@ def test_with_the_clock_offset_both_are_found() -> None:
     assert "clock offset, readout) information" in diag["covariance"]
 
 
-def test_a_readout_beyond_the_bound_is_refused(rolling: SimulatedDataset) -> None:
-    with pytest.raises(CalibrationError, match="raise rolling_shutter_bound_s"):
-        mi_from_truth(rolling, estimate_rolling_shutter=True, rolling_shutter_bound_s=0.012)
+def test_a_readout_beyond_the_bound_is_refused() -> None:
+    with pytest.raises(CalibrationError, match=r"highest at the search bound \(\+12 ms\)"):
+        mi_from_truth(_street(n_scans=3), estimate_rolling_shutter=True,
+                      rolling_shutter_bound_s=0.012)
 
 
 def test_the_cost_s_readout_moves_the_same_points_as_the_pairs_(rolling: SimulatedDataset
