@@ -20,7 +20,7 @@ from camlidar.sim.registry import SimulatedDataset
 
 @pytest.fixture(scope="module")
 def drive(tmp_path_factory: pytest.TempPathFactory) -> tuple[SimulatedDataset, Path]:
-    """The drive read out over 30 ms a row image, and its bag (both tests read it)."""
+    """The drive, every image read out over 30 ms, and its bag (both tests read it)."""
     return straight_drive_bag(tmp_path_factory.mktemp("drive") / "run", rolling_shutter=0.03)
 
 
