@@ -136,6 +136,12 @@ def test_the_readout_is_found_with_the_pose_and_the_command_says_so(
     assert main(["evaluate", str(out), "--truth", str(truth), "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["rolling_shutter_error_ms"] == pytest.approx(readout - 30.0)
+    exported = tmp_path / "e.json"
+    assert main(["export", str(out), "--format", "json", "-o", str(exported)]) == 0
+    doc = json.loads(exported.read_text())
+    assert doc["rolling_shutter_s"] == pytest.approx(readout / 1000.0)
+    assert doc["rolling_shutter_estimated"] is True
+    assert doc["rolling_shutter_sigma_s"] == pytest.approx(sigma / 1000.0)
     # a given readout is not an estimate
     given_result = dataclasses.replace(res, diagnostics={"rolling_shutter_s": READOUT})
     assert given_result.rolling_shutter_estimate_ms() is None

@@ -135,7 +135,9 @@ def test_the_command_applies_it_and_so_do_overlays_and_slices(
     assert "a rolling shutter of 30.0 ms" in html.read_text(encoding="utf-8")
     # the JSON export says what the estimate assumed of the cameras
     assert main(["export", str(out), "--format", "json", "-o", str(tmp_path / "e.json")]) == 0
-    assert json.loads((tmp_path / "e.json").read_text())["rolling_shutter_s"] == READOUT
+    doc = json.loads((tmp_path / "e.json").read_text())
+    assert doc["rolling_shutter_s"] == READOUT and doc["rolling_shutter_estimated"] is False
+    assert "rolling_shutter_sigma_s" not in doc
 
 
 def test_a_second_correction_replaces_the_first(rolling: SimulatedDataset) -> None:

@@ -23,7 +23,9 @@ Each output states that direction in a comment or a field, with the frame names.
 * ``kitti``: ``Tr_velo_to_cam: r11 r12 r13 tx r21 ... tz``, the top 3x4 block row-major, with
   ``x_cam = Tr_velo_to_cam @ x_velo``: KITTI's "velo to cam" reads from-to, the same matrix.
 * ``json``: everything, for scripts (with ``clock_offset_s`` and its sigma when estimated,
-  and ``rolling_shutter_s`` when the result assumed one).
+  and ``rolling_shutter_s`` when the result has a readout: ``rolling_shutter_estimated``
+  says whether it was given or estimated, ``rolling_shutter_sigma_s`` is an estimate's
+  sigma).
 
 Floats are written with ``repr``: the shortest text that reads back to the same double, so
 the matrix rebuilt from any of these outputs matches the result to rounding of the Euler or
@@ -212,8 +214,13 @@ def _json(e: Extrinsic, result: CalibrationResult) -> str:
         doc["clock_offset_convention"] = ("an image stamped s by the camera was taken at "
                                           "lidar time s + clock_offset_s")
     readout = result.rolling_shutter_s()
-    if readout > 0.0:  # what the estimate assumed of the cameras, not estimated
+    if readout > 0.0:  # given to the method, or estimated with the pose
+        estimate = result.rolling_shutter_estimate_ms()
         doc["rolling_shutter_s"] = readout
+        doc["rolling_shutter_estimated"] = estimate is not None
+        if estimate is not None:
+            doc["rolling_shutter_sigma_s"] = (None if estimate[1] is None
+                                              else estimate[1] / 1000.0)
         doc["rolling_shutter_convention"] = ("row v of an H-row image exposed v * "
                                              "rolling_shutter_s / H after the image's time")
     return json.dumps(doc, indent=2) + "\n"
