@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from targetless_support import mi_from_truth, rolling_street
+from targetless_support import given_readout_from_truth, mi_from_truth, rolling_street
 
 from camlidar.cli.main import main
 from camlidar.costs.scan_image_cost import HistogramCost, prepare_pairs
@@ -125,7 +125,7 @@ def test_the_readout_is_found_with_the_pose_and_the_command_says_so(
     assert profile[0, 1] < profile[:, 1].max() - 5e-3
     assert profile[-1, 0] == pytest.approx(100.0) and profile[-1, 1] < profile[:, 1].max()
     # the pose's covariance holds what not knowing the readout costs: wider than given
-    _, given = mi_from_truth(rolling, rolling_shutter_s=READOUT)
+    _, given = given_readout_from_truth(READOUT)
     assert diag["sigma_mm"][2] > given["sigma_mm"][2]
     assert "readout) information" in diag["covariance"]
     # the overlay, the report and the export read it as they read a given readout

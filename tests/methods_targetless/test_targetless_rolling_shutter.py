@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from targetless_support import mi_from_truth, rolling_street
+from targetless_support import given_readout_from_truth, mi_from_truth, rolling_street
 
 from camlidar.cli.main import main
 from camlidar.costs.scan_image_cost import prepare_pairs
@@ -45,7 +45,7 @@ def test_the_readout_brings_the_pose_back(rolling: SimulatedDataset) -> None:
     # mean delay, 15 ms, times 2-8 m/s); with the readout 0.07 cm / 0.008 deg off
     plain, _ = mi_from_truth(rolling)
     assert plain[2] < -5.0
-    err, diag = mi_from_truth(rolling, rolling_shutter_s=READOUT)
+    err, diag = given_readout_from_truth(READOUT)
     assert np.all(np.abs(err[:3]) < 0.5) and np.all(np.abs(err[3:]) < 0.03)
     assert diag["rolling_shutter_s"] == READOUT
 
