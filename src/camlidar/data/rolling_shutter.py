@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from camlidar.errors import InputFormatError
+from camlidar.geometry import se3
 
 __all__ = ["MAX_READOUT_S", "camera_rows", "move_by_twist", "points_at_row_times",
            "readout_option", "row_delays"]
@@ -57,9 +58,7 @@ def camera_rows(T_cam_lidar: ArrayLike, camera: Any, P: F64) -> F64:
     """(N, 3) lidar points -> (N,) rows of the image of ``camera`` (a model of
     :mod:`camlidar.geometry.camera`, distortion included: the sensor's own rows) under the
     (3, 4) or (4, 4) ``T_cam_lidar``; NaN for points not in front of the camera."""
-    T = np.ascontiguousarray(np.asarray(T_cam_lidar, dtype=np.float64)[:3])
-    P_cam = np.empty((P.shape[0], 3))
-    _transform_kernel(T, np.ascontiguousarray(P, dtype=np.float64), P_cam)
+    P_cam = se3.transform_points(np.asarray(T_cam_lidar, dtype=np.float64)[:3], P)
     front = P_cam[:, 2] > _Z_MIN
     if front.all():
         return np.asarray(camera.project(P_cam), dtype=np.float64)[:, 1]
@@ -67,16 +66,6 @@ def camera_rows(T_cam_lidar: ArrayLike, camera: Any, P: F64) -> F64:
     if front.any():
         v[front] = np.asarray(camera.project(P_cam[front]), dtype=np.float64)[:, 1]
     return v
-
-
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _transform_kernel(T: F64, P: F64, out: F64) -> None:
-    """out[i] = T[:, :3] @ P[i] + T[:, 3] for (3, 4) ``T`` and (N, 3) ``P``: one pass, where a
-    skinny (N, 3) @ (3, 3) product is many times slower under a multi-threaded BLAS."""
-    for i in range(P.shape[0]):
-        x, y, z = P[i, 0], P[i, 1], P[i, 2]
-        for r in range(3):
-            out[i, r] = T[r, 0] * x + T[r, 1] * y + T[r, 2] * z + T[r, 3]
 
 
 def row_delays(v: ArrayLike, height: int, readout_s: float) -> F64:

@@ -19,6 +19,7 @@ Conventions used throughout camlidar
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.transform import Rotation
@@ -255,18 +256,33 @@ def inverse(T_a_b: ArrayLike) -> Array:
 
 
 def transform_points(T_a_b: ArrayLike, P_b: ArrayLike) -> Array:
-    """Map points from frame b into frame a. (N, 3) -> (N, 3).
+    """Map points from frame b into frame a. (N, 3) -> (N, 3) (any (..., 3)).
 
-    The 3x3 product is written out per column: numpy's threaded BLAS is many times slower
-    than this on skinny (N, 3) @ (3, 3) products.
+    The 3x3 product is written out: numpy's threaded BLAS is many times slower on skinny
+    (N, 3) @ (3, 3) products. (N, 3) points take one compiled pass (about 5x the per-column
+    numpy expressions, which build temporaries); both give the same bits.
     """
     T = np.asarray(T_a_b, dtype=np.float64)
     P = np.asarray(P_b, dtype=np.float64)
+    if P.ndim == 2 and P.shape[1] == 3 and T.shape in ((4, 4), (3, 4)):
+        out2 = np.empty(P.shape, dtype=np.float64)
+        _transform_kernel(np.ascontiguousarray(T[:3]), np.ascontiguousarray(P), out2)
+        return out2
     x, y, z = P[..., 0], P[..., 1], P[..., 2]
     out = np.empty(P.shape, dtype=np.float64)
     for i in range(3):
         out[..., i] = T[i, 0] * x + T[i, 1] * y + T[i, 2] * z + T[i, 3]
     return out
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _transform_kernel(T: Array, P: Array, out: Array) -> None:
+    """out[i] = T[:, :3] @ P[i] + T[:, 3] for (3, 4) ``T`` and (N, 3) ``P``, in the order
+    of the numpy expressions of :func:`transform_points`."""
+    for i in range(P.shape[0]):
+        x, y, z = P[i, 0], P[i, 1], P[i, 2]
+        for r in range(3):
+            out[i, r] = T[r, 0] * x + T[r, 1] * y + T[r, 2] * z + T[r, 3]
 
 
 def compose_covariance(
