@@ -1,5 +1,6 @@
 """The targetless result's advice lines (``diagnostics["guidance"]``, printed by calibrate):
-too few frames, frames that disagree, clouds without laser lines."""
+too few frames, frames that disagree, a covariance of the model alone, clouds without laser
+lines."""
 
 from __future__ import annotations
 
@@ -53,6 +54,15 @@ def test_guidance_lines() -> None:
     assert _guidance(slid, 3, 0)[0].startswith("the frames disagree")
     both = _guidance(None, 2, 2)
     assert len(both) == 2 and "ring indices" in both[1]
+    # a covariance of the model alone, on enough frames: it says what it leaves out
+    (model,) = _guidance(None, 10, 0, model_covariance=True)
+    assert model.startswith("the reported sigma is the model's")
+    assert "frame_jackknife=true (10 more runs)" in model
+    assert _guidance(None, 7, 0, model_covariance=True) == [model.replace("10 more", "7 more")]
+    # with a jackknife the covariance holds the frames' spread; with few frames the few-frame
+    # line already says that the covariance cannot show it
+    assert _guidance(agree, 10, 0, model_covariance=True) == []
+    assert _guidance(None, 5, 0, model_covariance=True)[0].startswith("5 frames:")
 
 
 def test_few_simulated_frames_get_the_advice_and_ten_do_not() -> None:
@@ -65,6 +75,11 @@ def test_few_simulated_frames_get_the_advice_and_ten_do_not() -> None:
     assert res.diagnostics["guidance"][0].startswith("only 3 frame(s)")
     ten = simulate_spinning_lidar(1, scene="garage", n_scans=10, width=207, height=63)
     assert "guidance" not in m.calibrate(ten.observations, cfg, None).diagnostics
+    # with the covariance (the default) ten frames get the line on what it leaves out
+    with_cov = m.calibrate(ten.observations, {**cfg, "covariance": True}, None)
+    assert with_cov.primary.covariance is not None
+    (line,) = with_cov.diagnostics["guidance"]
+    assert line.startswith("the reported sigma is the model's")
 
 
 def test_three_kitti_frames_that_disagree_are_flagged(shared_data: Path) -> None:

@@ -420,10 +420,11 @@ _ENOUGH_FRAMES = 7
 
 
 def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
-              frames_without_lines: int) -> list[str]:
+              frames_without_lines: int, model_covariance: bool = False) -> list[str]:
     """Advice lines for the result (``camlidar calibrate`` prints them): frames that disagree
     (``jk``, the frame jackknife's diagnostics, or None), too few frames to trust without a
-    jackknife, clouds without laser lines."""
+    jackknife, a covariance that is the model's alone (``model_covariance``: one was
+    reported and no jackknife ran), clouds without laser lines."""
     out: list[str] = []
     if jk is not None and (jk["rotation_deg"] > _JACKKNIFE_DISAGREES[0]
                            or jk["translation_mm"] > _JACKKNIFE_DISAGREES[1]):
@@ -447,6 +448,17 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
             f"{n_frames} frames: with fewer than {_ENOUGH_FRAMES} the result is more often off "
             "by more than the reported covariance; calibrate on 10 or more frames spread over "
             f"the recording, or check it with frame_jackknife=true ({n_frames} more runs)")
+    elif jk is None and model_covariance:
+        # Measured with mi on KITTI drive 0005, 10 frames (README, frame_jackknife table):
+        # errors 1.1-2.6 cm / 0.05-0.12 deg from the reference against a reported sigma of
+        # 1.6-2.4 mm / 0.013-0.016 deg (NEES 82-223); the jackknife brought it to 14-23. In
+        # simulation the model's sigma holds (NEES about 3 at KITTI's image size).
+        out.append(
+            "the reported sigma is the model's (pixel noise at this peak) and does not include "
+            "how the scene itself moves the peak: on KITTI drive 0005 (10 frames) the results "
+            "were 1-3 cm / 0.05-0.12 deg from the reference with a sigma of about 2 mm / "
+            f"0.015 deg; frame_jackknife=true ({n_frames} more runs) adds the frames' spread "
+            "to the covariance")
     if frames_without_lines:
         # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
         # within 0.2 deg / 3 cm than the same sweeps in firing order.
@@ -1170,7 +1182,8 @@ def calibrate_scan_image(
             "searched too (about twice the time); for a guess rougher than 20 cm / 10 deg per "
             "axis, state init_uncertainty"
         )
-    guidance = _guidance(jk, len(obs.frames), pairs.frames_without_lines)
+    guidance = _guidance(jk, len(obs.frames), pairs.frames_without_lines,
+                         model_covariance=cov is not None)
     if guidance:
         diag["guidance"] = guidance
     if cov is not None and crlb is not None:
