@@ -186,20 +186,23 @@ def _all_images(path: Path, topics: list[tuple[str, Any]], rd: _Read) -> list[li
     """Every image of each camera topic (the motion and push-broom methods use consecutive
     frames), after checking that decoding them fits in :data:`MAX_DECODED_IMAGE_BYTES`:
     a long recording would otherwise exhaust the memory before any message says why."""
-    total, counts = 0, []
+    total, counts, firsts = 0, [], []
     for topic, camera in topics:
         stamps = _image_stamps(path, topic, camera, rd)
         first = _images(path, topic, camera, rd, keep={0}) if stamps else []
         size = first[0].pixels.nbytes if first else 0
         counts.append(f"{len(stamps)} images of {camera.width}x{camera.height} on {topic!r}")
         total += len(stamps) * size
+        firsts.append((first, len(stamps)))
     if total > MAX_DECODED_IMAGE_BYTES:
         raise InputFormatError(
             f"{path}: {', '.join(counts)} would take {_size(total)} decoded (more than "
             f"{_size(MAX_DECODED_IMAGE_BYTES)}); read a part of the recording with "
             "--data-option time_range=a:b (seconds from the bag's start)"
         )
-    return [_images(path, topic, camera, rd) for topic, camera in topics]
+    # the first image of each topic is already decoded: the rest follow it
+    return [first + (_images(path, topic, camera, rd, keep=range(1, n)) if n > 1 else [])
+            for (topic, camera), (first, n) in zip(topics, firsts, strict=True)]
 
 
 def _size(n_bytes: int) -> str:
