@@ -101,20 +101,22 @@ def main() -> int:
     assumed = args.readout if args.assumed is None else args.assumed
     print("command: python benches/rolling_shutter.py " + " ".join(sys.argv[1:]))
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
-    ways: dict[str, dict[str, Any]] = {
-        "global shutter": {},
-        "clock offset": {"estimate_clock_offset": True},
-        "readout": {"rolling_shutter_s": assumed},
-        "readout + clock": {"rolling_shutter_s": assumed, "estimate_clock_offset": True},
-    }
-    if args.estimate:
-        ways = {
+    ways: dict[str, dict[str, Any]] = (
+        {
             "global shutter": {},
             "readout given": {"rolling_shutter_s": assumed},
             "readout est.": {"estimate_rolling_shutter": True},
             "readout+clock est.": {"estimate_rolling_shutter": True,
                                    "estimate_clock_offset": True},
         }
+        if args.estimate
+        else {
+            "global shutter": {},
+            "clock offset": {"estimate_clock_offset": True},
+            "readout": {"rolling_shutter_s": assumed},
+            "readout + clock": {"rolling_shutter_s": assumed, "estimate_clock_offset": True},
+        }
+    )
     print(f"readout {1000 * args.readout:.1f} ms (option {1000 * assumed:.1f} ms), delay "
           f"{1000 * args.delay:+.1f} ms, speed {args.speed} +- {args.speed_spread} m/s, turn "
           f"rate {args.yaw_rate} +- {args.yaw_rate_spread} rad/s, {args.scans} stops")
