@@ -97,8 +97,13 @@ from camlidar.methods.targetless_readout import (
     readout_covariance,
 )
 from camlidar.optim.barzilai_borwein import AscentResult, barzilai_borwein_ascent
-from camlidar.optim.compass_search import compass_search
-from camlidar.optim.crlb import block_inflation, crlb_covariance, score_table
+from camlidar.optim.compass_search import compass_search, information_directions
+from camlidar.optim.crlb import (
+    block_inflation,
+    crlb_covariance,
+    fisher_information,
+    score_table,
+)
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
 from camlidar.progress import progress
@@ -173,6 +178,10 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     "global_step_cm": 16.0,
     "coarse_statistic": "own,edge",
     "rough_guess_check": True,
+    # after the final search along the axes, the same search along the principal axes of
+    # the statistic's Fisher information there (rounds until it stops moving): it climbs
+    # the ridge of the coupled translation / pitch direction that axis steps stop on
+    "information_polish": True,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
     "estimate_clock_offset": False,
@@ -471,6 +480,9 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
 
 
 _STATISTICS = ("mi", "chi2", "nid", "edge")
+# Rounds of the final search along the Fisher information's axes (each takes the axes again
+# where the last one ended). On two simulated streets 10 rounds ended where 3 did.
+_INFORMATION_ROUNDS = 3
 
 
 def _init_uncertainty(config: Mapping[str, Any]) -> tuple[float, float] | None:
@@ -733,6 +745,10 @@ def calibrate_scan_image(
     max_rad = float(np.radians(float(config["max_offset_deg"])))
     if not (max_m > 0 and max_rad > 0):
         raise InputFormatError("options max_offset_m and max_offset_deg must be positive")
+    information_polish = config.get("information_polish", False)
+    if not isinstance(information_polish, bool):
+        raise InputFormatError(
+            f"option information_polish: expected true or false, got {information_polish!r}")
     if not isinstance(config.get("rough_guess_check", False), bool):
         raise InputFormatError(
             "option rough_guess_check: expected true or false, got "
@@ -949,19 +965,38 @@ def calibrate_scan_image(
         pairs = pairs.with_rolling_shutter(readout, T)
         cost_cache.clear()
 
-    def polish(c: BatchObjective, T0: F64) -> F64:
-        """The final compass search with sub-unit steps (``final_step``) from ``T0``."""
+    def polish(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
+        """The final compass search with sub-unit steps (``final_step``) from ``T0``; with
+        ``information_polish`` (histogram statistics, ``raw`` the cost ``c`` bounds) then
+        along the principal axes of the Fisher information, taken again after each round
+        that moved (at most _INFORMATION_ROUNDS)."""
         nonlocal evals
         fchart = PoseChart(T0)
         fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
         evals += fine.evaluations
-        return fchart.transform(fine.s)
+        T1 = fchart.transform(fine.s)
+        if not (information_polish and isinstance(raw, HistogramCost)):
+            return T1
+        # Measured on simulated streets (README, 10 stops at 414 x 125, 40 trials): the
+        # axis search ended up to 0.7 units short of the peak along the ridge; these rounds
+        # took rho_y's spread from 2.17 to 1.93 mm (1.50 to 1.32 CRLB) and rho_x's from 2.52
+        # to 1.82 mm, for 60-372 more evaluations (0.1-0.5 s).
+        for _ in range(_INFORMATION_ROUNDS):
+            ch = PoseChart(T1)
+            dirs = information_directions(fisher_information(raw.pdfs, ch), ch)
+            r = compass_search(c, ch, start_step=0.5, min_step=final_step, directions=dirs)
+            evals += r.evaluations + 13  # and the information's 13 histograms
+            if not np.any(r.s):
+                break
+            T1 = ch.transform(r.s)
+        return T1
 
     converged = True
     iterations = 0
 
-    def local_stage(c: BatchObjective, T0: F64) -> F64:
-        """The local ascent on the finest level from ``T0``, then the final search."""
+    def local_stage(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
+        """The local ascent on the finest level from ``T0`` on ``c`` (``raw`` bounded),
+        then the final search."""
         nonlocal evals, iterations, converged
         chart = PoseChart(T0)
         local: AscentResult | None
@@ -980,12 +1015,12 @@ def calibrate_scan_image(
         # simulation its end scored *below* the truth, on the ridge of the coupled
         # translation-down / pitch direction. A compass search with sub-unit steps climbs
         # to the peak (half the bias there; 85-230 more evaluations).
-        return polish(c, T1) if final_step > 0 else T1
+        return polish(c, T1, raw) if final_step > 0 else T1
 
     # Local stage on the finest level.
     raw_cost = raw_cost_at(levels[-1], T)
     cost = _bounded(raw_cost, T_start, max_m, max_rad)
-    T = local_stage(cost, T)
+    T = local_stage(cost, T, raw_cost)
 
     def refine(c: HistogramCost, T0: F64) -> tuple[F64, float, int]:
         # a timing profile's pose search: the final search's compass steps, from a
@@ -1044,19 +1079,19 @@ def calibrate_scan_image(
                 pairs = dataclasses.replace(pairs, pair_motion=None)
             cost_cache.clear()
             raw_cost = raw_cost_at(levels[-1], T_rows)
-            cost = _bounded(raw_cost, T_start, max_m, max_rad)
+            at_offset: HistogramCost | EdgeCost = raw_cost
             if clock is not None or readout_fit is not None:
                 assert isinstance(raw_cost, HistogramCost)
                 raw_cost(T_rows[None])  # fixes the bandwidth, as for the profiles
             if clock is not None:
                 assert isinstance(raw_cost, HistogramCost)
-                cost = _bounded(raw_cost.with_clock_offset(clock.value_s), T_start, max_m,
-                                max_rad)
+                at_offset = raw_cost.with_clock_offset(clock.value_s)
+            cost = _bounded(at_offset, T_start, max_m, max_rad)
             if local_first:
-                T = local_stage(cost, T_global)
+                T = local_stage(cost, T_global, at_offset)
             elif final_step > 0 and config["optimizer"] != "none":
                 # without an optimizer the local stage polishes nothing either
-                T = polish(cost, T)
+                T = polish(cost, T, at_offset)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(

@@ -1,0 +1,92 @@
+"""The final search along the Fisher information's principal axes (option
+``information_polish`` of mi/chi2/nid): a narrow diagonal ridge that axis steps stop on."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from camlidar.costs.scan_image_cost import prepare_pairs
+from camlidar.errors import InputFormatError
+from camlidar.geometry import se3
+from camlidar.methods.registry import get_method, resolve_config
+from camlidar.methods.targetless import make_cost, reflectivity_contrast_observations
+from camlidar.optim.compass_search import compass_search, information_directions
+from camlidar.optim.pose_search import PoseChart
+from camlidar.sim.spinning_lidar import draw_spinning_lidar, spinning_lidar_scene
+
+# A ridge along s0 = s3 (translation x against rotation x in scaled units), 400 times
+# steeper across than along, with its top at s0 = s3 = 0.8.
+_H = np.zeros((6, 6))
+_H[np.ix_([0, 3], [0, 3])] = [[200.5, -199.5], [-199.5, 200.5]]
+_H += np.diag([0, 1, 1, 0, 1, 1])
+_TOP = np.r_[0.8, 0, 0, 0.8, 0, 0]
+
+
+def _ridge(chart: PoseChart) -> Callable[[np.ndarray], np.ndarray]:
+    """The ridge as an objective of (M, 4, 4) poses in ``chart``."""
+
+    def f(T: np.ndarray) -> np.ndarray:
+        d = np.array([chart.coords(t) for t in T]) - _TOP
+        return -0.5 * np.einsum("mi,ij,mj->m", d, _H, d)
+    return f
+
+
+def test_axis_steps_stop_on_a_diagonal_ridge_and_its_principal_axes_do_not() -> None:
+    chart = PoseChart(np.eye(4))
+    f = _ridge(chart)
+    axes = compass_search(f, chart, start_step=0.5, min_step=0.02)
+    # every axis step is downhill long before the top: it stops near where it started
+    assert np.linalg.norm(axes.s - _TOP) > 0.5, axes.s
+    # the information in unscaled coordinates whose scaled version is the ridge's Hessian
+    D_inv = np.diag(1.0 / chart.scale)
+    dirs = information_directions(D_inv @ _H @ D_inv, chart)
+    np.testing.assert_allclose(dirs.T @ dirs, np.eye(6), atol=1e-12)
+    # weakest first: along the ridge (s0 = s3)
+    assert abs(abs(dirs[0, 0]) - np.sqrt(0.5)) < 1e-9 and abs(dirs[0, 0] - dirs[3, 0]) < 1e-9
+    along = compass_search(f, chart, start_step=0.5, min_step=0.02, directions=dirs)
+    assert np.linalg.norm(along.s - _TOP) < 0.02, along.s
+    # no directions: the axis search itself, unchanged
+    same = compass_search(f, chart, start_step=0.5, min_step=0.02, directions=np.eye(6))
+    np.testing.assert_array_equal(same.s, axes.s)
+
+
+def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
+    # street 10003, draw 1, 10 stops at 414 x 125 (measured): the axis search ends 0.34
+    # units short of the statistic's peak along the ridge (a unit: 8.6 mm down and 0.051
+    # deg of pitch, which keeps points 10 m deep in place), rho_y 6.62 mm / phi_x 0.047 deg
+    # from the truth; the principal-axis rounds end 0.10 units from it, 4.27 mm / 0.031 deg.
+    ds = draw_spinning_lidar(spinning_lidar_scene(10003, scene="street", n_scans=10,
+                                                  width=414, height=125), 1)
+    obs, T_true = ds.observations, ds.truth.primary.T
+    m = get_method("mi")
+    assert m.defaults["information_polish"] is True
+    new = m.calibrate(obs, resolve_config(m, {}), None).primary.T
+    old = m.calibrate(obs, resolve_config(m, {"information_polish": False}), None).primary.T
+    cost = make_cost("mi", prepare_pairs(reflectivity_contrast_observations(obs, m.defaults),
+                                         obs.nominal), m.defaults, 0.0)
+    unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
+    steps = np.linspace(-1.0, 1.0, 41)
+
+    def ridge_peak(T: np.ndarray) -> float:
+        v = cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps]))
+        j = int(np.argmax(v))
+        a, b, _ = np.polyfit(steps[j - 4:j + 5], v[j - 4:j + 5], 2)
+        return float(-b / (2 * a))
+
+    assert cost(new[None])[0] > cost(old[None])[0]
+    assert abs(ridge_peak(new)) < 0.15 < 0.3 < abs(ridge_peak(old))
+    e_new = se3.se3_log(new @ se3.inverse(T_true))
+    e_old = se3.se3_log(old @ se3.inverse(T_true))
+    assert abs(e_new[1]) < 0.005 < 0.006 < abs(e_old[1]), (e_new, e_old)
+
+
+def test_the_option_is_a_boolean() -> None:
+    ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
+                                                  height=63), 0)
+    m = get_method("mi")
+    cfg = {**resolve_config(m, {}), "information_polish": "yes"}
+    with pytest.raises(InputFormatError, match="option information_polish"):
+        m.calibrate(ds.observations, cfg, None)
