@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -54,17 +55,20 @@ def test_axis_steps_stop_on_a_diagonal_ridge_and_its_principal_axes_do_not() -> 
 
 
 def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
-    # street 10003, draw 1, 10 stops at 414 x 125 (measured): the axis search ends 0.34
-    # units short of the statistic's peak along the ridge (a unit: 8.6 mm down and 0.051
-    # deg of pitch, which keeps points 10 m deep in place), rho_y 6.62 mm / phi_x 0.047 deg
-    # from the truth; the principal-axis rounds end 0.10 units from it, 4.27 mm / 0.031 deg.
+    # street 10003, draw 1, 10 stops at 414 x 125, the local stage from the truth (measured):
+    # the axis search ends 0.40 units short of the statistic's peak along the ridge (a unit:
+    # 8.6 mm down and 0.051 deg of pitch, which keeps points 10 m deep in place); the
+    # principal-axis rounds end 0.03 units from it. That peak is the statistic's own, 3.1
+    # mm / 0.024 deg out along the ridge from the truth (the README's ridge offset).
     ds = draw_spinning_lidar(spinning_lidar_scene(10003, scene="street", n_scans=10,
                                                   width=414, height=125), 1)
-    obs, T_true = ds.observations, ds.truth.primary.T
+    obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)
     m = get_method("mi")
     assert m.defaults["information_polish"] is True
-    new = m.calibrate(obs, resolve_config(m, {}), None).primary.T
-    old = m.calibrate(obs, resolve_config(m, {"information_polish": False}), None).primary.T
+    local = {"global_search": False}
+    new = m.calibrate(obs, resolve_config(m, local), None).primary.T
+    old = m.calibrate(obs, resolve_config(m, {**local, "information_polish": False}),
+                      None).primary.T
     cost = make_cost("mi", prepare_pairs(reflectivity_contrast_observations(obs, m.defaults),
                                          obs.nominal), m.defaults, 0.0)
     unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
@@ -73,14 +77,11 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     def ridge_peak(T: np.ndarray) -> float:
         v = cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps]))
         j = int(np.argmax(v))
-        a, b, _ = np.polyfit(steps[j - 4:j + 5], v[j - 4:j + 5], 2)
+        a, b, _ = np.polyfit(steps[max(j - 4, 0):j + 5], v[max(j - 4, 0):j + 5], 2)
         return float(-b / (2 * a))
 
     assert cost(new[None])[0] > cost(old[None])[0]
-    assert abs(ridge_peak(new)) < 0.15 < 0.3 < abs(ridge_peak(old))
-    e_new = se3.se3_log(new @ se3.inverse(T_true))
-    e_old = se3.se3_log(old @ se3.inverse(T_true))
-    assert abs(e_new[1]) < 0.005 < 0.006 < abs(e_old[1]), (e_new, e_old)
+    assert abs(ridge_peak(new)) < 0.1 < 0.3 < abs(ridge_peak(old))
 
 
 def test_the_option_is_a_boolean() -> None:
