@@ -19,10 +19,11 @@ from camlidar.optim.pose_search import PoseChart
 from camlidar.sim.spinning_lidar import draw_spinning_lidar, spinning_lidar_scene
 
 # A ridge along s0 = s3 (translation x against rotation x in scaled units), 400 times
-# steeper across than along, with its top at s0 = s3 = 0.8.
+# steeper across than along and its weakest direction (the other axes' curvature is 2),
+# with its top at s0 = s3 = 0.8.
 _H = np.zeros((6, 6))
 _H[np.ix_([0, 3], [0, 3])] = [[200.5, -199.5], [-199.5, 200.5]]
-_H += np.diag([0, 1, 1, 0, 1, 1])
+_H += np.diag([0, 2, 2, 0, 2, 2])
 _TOP = np.r_[0.8, 0, 0, 0.8, 0, 0]
 
 
@@ -49,7 +50,7 @@ def test_axis_steps_stop_on_a_diagonal_ridge_and_its_principal_axes_do_not() -> 
     assert abs(abs(dirs[0, 0]) - np.sqrt(0.5)) < 1e-9 and abs(dirs[0, 0] - dirs[3, 0]) < 1e-9
     along = compass_search(f, chart, start_step=0.5, min_step=0.02, directions=dirs)
     assert np.linalg.norm(along.s - _TOP) < 0.02, along.s
-    # no directions: the axis search itself, unchanged
+    # the six axes as directions: the axis search itself, step for step
     same = compass_search(f, chart, start_step=0.5, min_step=0.02, directions=np.eye(6))
     np.testing.assert_array_equal(same.s, axes.s)
 
