@@ -37,7 +37,7 @@ def compass_search(
     """
     s = np.zeros(6) if s0 is None else np.asarray(s0, dtype=np.float64).copy()
     w = np.ones(6) if axis_weights is None else np.asarray(axis_weights, dtype=np.float64)
-    dirs = None if directions is None else np.asarray(directions, dtype=np.float64)
+    dirs = np.eye(6) if directions is None else np.asarray(directions, dtype=np.float64)
     val = float(chart.evaluate(f, s[None])[0])
     evals = 1
     step = float(start_step)
@@ -46,12 +46,8 @@ def compass_search(
         it += 1
         S = np.repeat(s[None], 12, axis=0)
         for i in range(6):
-            if dirs is None:
-                S[2 * i, i] += step * w[i]
-                S[2 * i + 1, i] -= step * w[i]
-            else:
-                S[2 * i] += step * w[i] * dirs[:, i]
-                S[2 * i + 1] -= step * w[i] * dirs[:, i]
+            S[2 * i] += step * w[i] * dirs[:, i]
+            S[2 * i + 1] -= step * w[i] * dirs[:, i]
         v = chart.evaluate(f, S)
         evals += 12
         b = int(np.argmax(v))
