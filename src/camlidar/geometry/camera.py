@@ -251,6 +251,10 @@ def _radtan(
     d: Array, x: Array, y: Array, jac: bool
 ) -> tuple[Array, Array, tuple[Array, Array, Array] | None]:
     """Distort normalised (x, y); optionally the symmetric 2x2 Jacobian (j_xx, j_xy, j_yy)."""
+    if not jac and not np.any(d):
+        # No distortion: the polynomial below would give x and y back (to the sign of a
+        # zero), at a dozen array passes per call; rolling-shutter rows take this per point.
+        return x, y, None
     k1, k2, p1, p2, k3, k4, k5, k6 = (float(c) for c in d)
     x2, y2, xy = x * x, y * y, x * y
     r2 = x2 + y2
