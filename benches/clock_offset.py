@@ -27,12 +27,12 @@ import json
 import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _output import output_path
 from _pose_error import pose_error
 from _shared_data import DATA
 from camlidar.methods.registry import get_method, resolve_config
@@ -144,8 +144,10 @@ def main() -> int:
     ap.add_argument("--kitti-cameras", default="2", help="(b): reader option cameras")
     ap.add_argument("--jackknife", action="store_true",
                     help="(b): with frame_jackknife=true (the frames' spread of the offset)")
-    ap.add_argument("--out", default="clock_offset.json", help="JSON file name in benches/out")
+    ap.add_argument("--out", default="clock_offset.json",
+                    help="JSON file name in benches/out, or a path with its folder")
     args = ap.parse_args()
+    out_path = output_path(args.out)
     print("command: python benches/clock_offset.py " + " ".join(sys.argv[1:]))
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     report: dict[str, Any] = {"command": sys.argv}
@@ -155,8 +157,7 @@ def main() -> int:
         if args.kitti:
             report["kitti"] = _kitti(args.kitti_frames, args.kitti_cameras, args.jackknife)
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
-    out = Path(__file__).resolve().parent / "out" / args.out
-    out.parent.mkdir(exist_ok=True)
+    out = out_path
     out.write_text(json.dumps(report, indent=1))
     print(f"wrote {out}")
     return 0

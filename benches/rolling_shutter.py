@@ -37,12 +37,12 @@ import json
 import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _output import output_path
 from _pose_error import pose_error
 from camlidar.errors import CalibrationError
 from camlidar.methods.registry import get_method, get_objective, resolve_config
@@ -96,8 +96,10 @@ def main() -> int:
                     help="the readout estimated (alone and with the clock offset) instead")
     ap.add_argument("--profile", default=None,
                     help="comma-separated assumed readouts, s: the statistic's profile instead")
-    ap.add_argument("--out", default="rolling_shutter.json", help="JSON file name in benches/out")
+    ap.add_argument("--out", default="rolling_shutter.json",
+                    help="JSON file name in benches/out, or a path with its folder")
     args = ap.parse_args()
+    out_path = output_path(args.out)
     assumed = args.readout if args.assumed is None else args.assumed
     print("command: python benches/rolling_shutter.py " + " ".join(sys.argv[1:]))
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
@@ -202,8 +204,7 @@ def main() -> int:
                  ", readout {mean_ms:.2f} +- {std_ms:.2f} ms (median sigma {median_sigma_ms:.2f}"
                  " ms, {within_3_sigma} within 3 sigma)".format(**s["readout"])))
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
-    out = Path(__file__).resolve().parent / "out" / args.out
-    out.parent.mkdir(exist_ok=True)
+    out = out_path
     out.write_text(json.dumps({"command": sys.argv, "trials": rows, "summary": summary},
                               indent=1))
     print(f"wrote {out}")

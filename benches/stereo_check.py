@@ -26,7 +26,6 @@ import os
 import platform
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import cv2
@@ -34,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
+from _output import output_path
 from _shared_data import DATA
 from camlidar.geometry import se3
 from camlidar.io.kitti import read_kitti_raw
@@ -158,8 +158,10 @@ def main() -> int:
                     help="motion-compensate drive 0005's scans from its OXTS (0048 has none)")
     ap.add_argument("--sim", action="store_true",
                     help="also a simulated street with a stereo pair at 1242x375 (truth known)")
-    ap.add_argument("--out", default="stereo_check.json")
+    ap.add_argument("--out", default="stereo_check.json",
+                    help="JSON file name in benches/out, or a path with its folder")
     args = ap.parse_args()
+    out_path = output_path(args.out)
     threadpool_limits(1)
     print("command: python benches/stereo_check.py " + " ".join(sys.argv[1:]))
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python "
@@ -240,8 +242,7 @@ def main() -> int:
                   f"{best['median_abs_r_px']:.3f} px")
             rows[name] = trials
         report["sets"][label] = {"residual_by_depth": bins, "fits": rows}
-    out = Path(__file__).resolve().parent / "out" / args.out
-    out.parent.mkdir(exist_ok=True)
+    out = out_path
     out.write_text(json.dumps(report, indent=1))
     print(f"\nwrote {out}")
     return 0

@@ -20,12 +20,12 @@ import json
 import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _output import output_path
 from camlidar.data.sweep_motion import deskew_to_forward
 from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
@@ -50,8 +50,10 @@ def main() -> int:
     ap.add_argument("--yaw-rate", type=float, default=0.19, help="rad/s (default 0.19)")
     ap.add_argument("--noise", action="store_true",
                     help="the scenario's default reflectivity and image noise (default: none)")
-    ap.add_argument("--out", default="sweep_motion.json", help="JSON file name in benches/out")
+    ap.add_argument("--out", default="sweep_motion.json",
+                    help="JSON file name in benches/out, or a path with its folder")
     args = ap.parse_args()
+    out_path = output_path(args.out)
     noise = {} if args.noise else {"reflectivity_noise": 0.0, "image_noise": 0.0}
     print("command: python benches/sweep_motion.py " + " ".join(sys.argv[1:]))
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
@@ -79,10 +81,8 @@ def main() -> int:
                           + " ".join(f"{x:+.2f}" for x in off[:3]) + " | "
                           + " ".join(f"{x:+.3f}" for x in off[3:]), flush=True)
                 print(f"    ({time.perf_counter() - t0:.0f} s)", flush=True)
-    d = Path(__file__).resolve().parent / "out"
-    d.mkdir(exist_ok=True)
-    (d / args.out).write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
-    print(f"wrote {d / args.out}")
+    out_path.write_text(json.dumps({"args": vars(args), "rows": rows}, indent=1))
+    print(f"wrote {out_path}")
     return 0
 
 

@@ -23,12 +23,12 @@ import platform
 import sys
 import time
 from collections.abc import Callable, Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _output import output_path
 from _shared_data import DATA
 from camlidar.cli.options import parse_key_values
 from camlidar.costs.scan_image_cost import prepare_pairs
@@ -554,7 +554,8 @@ def main() -> int:
     ap.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
                     help="(b): a reader option on top of each set's, e.g. frames=1:21:2 or "
                          "cameras=3 (the calibrate command's --data-option); repeatable")
-    ap.add_argument("--out", default="targetless.json", help="JSON file name in benches/out")
+    ap.add_argument("--out", default="targetless.json",
+                    help="JSON file name in benches/out, or a path with its folder")
     args = ap.parse_args()
     try:  # read as the calibrate command reads them (YAML scalars, ranges kept as text)
         extra = parse_key_values(args.option, "--option")
@@ -567,8 +568,7 @@ def main() -> int:
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {sys.version.split()[0]}")
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     out: dict[str, Any] = {"trials": trials, "options": extra}
-    d = Path(__file__).resolve().parent / "out"
-    d.mkdir(exist_ok=True)
+    out_path = output_path(args.out)
     with threadpool_limits(1):
         if not args.skip_real:
             print("(b) real KITTI: set, variant, within 0.5deg/5cm, within 0.2deg/3cm, medians")
@@ -590,7 +590,7 @@ def main() -> int:
             streets = args.streets or (2 if args.quick else 10)
             pool_scans = args.pool_scans or max(max(scans), 10 if args.quick else 40)
             def keep(rows: list[dict[str, Any]]) -> None:
-                (d / args.out).write_text(json.dumps({**out, "sim": rows}, indent=1))
+                out_path.write_text(json.dumps({**out, "sim": rows}, indent=1))
 
             out["sim"] = sim_study(
                 sim_trials, scans, args.stats.split(","), streets, pool_scans, keep,
@@ -598,8 +598,8 @@ def main() -> int:
             )
     out["load_average_end"] = os.getloadavg()[0]
     print(f"load average at end: {out['load_average_end']:.1f}")
-    (d / args.out).write_text(json.dumps(out, indent=1))
-    print(f"wrote {d / args.out}")
+    out_path.write_text(json.dumps(out, indent=1))
+    print(f"wrote {out_path}")
     return 0
 
 

@@ -23,12 +23,12 @@ import os
 import platform
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _output import output_path
 from camlidar.errors import CalibrationError
 from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
@@ -172,8 +172,10 @@ def main() -> int:
     ap.add_argument("--skip-targetless", action="store_true",
                     help="checkerboard-3d rows only (with --board-full-res: resolution study)")
     ap.add_argument("--seed0", type=int, default=30000, help="seed of the first trial")
-    ap.add_argument("--out", default="targetless_table1.json", help="JSON file in benches/out")
+    ap.add_argument("--out", default="targetless_table1.json",
+                    help="JSON file name in benches/out, or a path with its folder")
     args = ap.parse_args()
+    out_path = output_path(args.out)
     args.trials = args.trials or (2 if args.quick else 20)
     print("command: python benches/targetless_table1.py " + " ".join(sys.argv[1:]))
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {sys.version.split()[0]}")
@@ -185,12 +187,10 @@ def main() -> int:
     print_table(rows)
     load1 = os.getloadavg()[0]
     print(f"\nload average at end: {load1:.1f}; wall time {time.perf_counter() - t0:.0f} s")
-    d = Path(__file__).resolve().parent / "out"
-    d.mkdir(exist_ok=True)
     out = {"command": "python benches/targetless_table1.py " + " ".join(sys.argv[1:]),
            "trials": args.trials, "load_average": [load0, load1], "rows": rows}
-    (d / args.out).write_text(json.dumps(out, indent=1))
-    print(f"wrote {d / args.out}")
+    out_path.write_text(json.dumps(out, indent=1))
+    print(f"wrote {out_path}")
     return 0
 
 
