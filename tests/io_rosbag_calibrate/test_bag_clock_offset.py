@@ -193,8 +193,8 @@ def test_a_camera_clock_behind_is_found_from_a_bag(
     # The whole path: a drive at 2-8 m/s (each stop its own speed), the sweeps in firing
     # order with Velodyne's time field, the base's odometry, every image taken 30 ms after
     # its stamp; the command deskews each sweep to its image's stamp, takes the lidar's
-    # velocity from the odometry and finds the offset with the pose. Measured: 29.15 +- 1.87
-    # ms, the pose within (0.44, -0.13, -0.46) cm / 0.023 deg; without the option the pose
+    # velocity from the odometry and finds the offset with the pose. Measured: 28.97 +- 2.12
+    # ms, the pose within (0.34, 0.07, -0.51) cm / 0.021 deg; without the option the pose
     # is 14.4 cm off along the optical axis.
     ds, bag = straight_drive_bag(tmp_path / "run", image_delay=0.03)
     out = tmp_path / "r.yaml"

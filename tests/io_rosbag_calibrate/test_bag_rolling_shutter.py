@@ -41,7 +41,7 @@ def test_a_rolling_shutter_from_a_bag(drive: tuple[SimulatedDataset, Path], tmp_
     # The whole path: a drive at 2-8 m/s (each stop its own speed), the sweeps in firing
     # order with Velodyne's time field, the base's odometry, every image read out over 30
     # ms from its top row (the simulator's rolling_shutter). Measured: the pose within
-    # (0.60, 0.13, 0.07) cm / 0.029 deg of the truth; taken as a global shutter, the
+    # (0.49, 0.13, 0.12) cm / 0.024 deg of the truth; taken as a global shutter, the
     # benchmark's streets end 8-13 cm off, mostly along the optical axis
     # (benches/rolling_shutter.py).
     _, err = _calibrate_drive(drive, tmp_path, "rolling_shutter_s=0.03")
@@ -53,8 +53,8 @@ def test_the_readout_estimated_from_a_bag(drive: tuple[SimulatedDataset, Path],
                                           tmp_path: Path,
                                           capsys: pytest.CaptureFixture[str]) -> None:
     # The same drive, the readout not given: estimate_rolling_shutter finds it with the
-    # pose, from the velocities the odometry gives at the images. Measured: 28.7 +- 2.3 ms,
-    # the pose (0.34, -0.44, -0.31) cm / 0.033 deg from the truth. The global stage matters:
+    # pose, from the velocities the odometry gives at the images. Measured: 30.3 +- 2.3 ms,
+    # the pose (0.49, -0.03, 0.17) cm / 0.025 deg from the truth. The global stage matters:
     # without it (global_search=false, from the bag's nominal) the readout came out at
     # 50.7 +- 2.4 ms.
     res, err = _calibrate_drive(drive, tmp_path, "estimate_rolling_shutter=true")

@@ -48,8 +48,9 @@ def test_the_offset_is_found_and_the_pose_comes_back(late_camera: SimulatedDatas
     speeds = [f.lidar_twist_at_image[0][0] for f in late_camera.observations.frames]
     assert 2.0 <= min(speeds) and max(speeds) <= 8.0 and max(speeds) - min(speeds) > 2.0
     # measured: without the offset the pose slides 14.2 cm along the optical axis (the mean
-    # speed times 30 ms); with it the offset is 28.82 +- 2.52 ms (CRLB 1.86 ms) and the pose
-    # within 0.41 cm / 0.020 deg, the optical axis's sigma 11.8 mm instead of 3.5 mm
+    # speed times 30 ms); with it the offset is 28.82 +- 2.77 ms (CRLB 1.91 ms) and the pose
+    # (0.37, 0.13, -0.41) cm / 0.022 deg off, the optical axis's sigma 13.0 mm instead of
+    # 3.5 mm
     plain, _ = mi_from_truth(late_camera)
     assert plain[2] < -10.0
     err, diag = mi_from_truth(late_camera, estimate_clock_offset=True)
@@ -71,7 +72,7 @@ def test_the_command_prints_the_offset_of_a_written_dataset(
     late_camera: SimulatedDataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # the twists travel through the dataset folder; the method's defaults from the data's
-    # nominal (5 cm / 2 deg off; measured 28.62 ms, the pose 0.027 deg / 7.2 mm off)
+    # nominal (5 cm / 2 deg off; measured 29.75 +- 2.91 ms, the pose 0.019 deg / 3.1 mm off)
     folder = write_dataset("scan-image", late_camera.observations, tmp_path / "ds")
     out = tmp_path / "r.yaml"
     assert main(["calibrate", "mi", str(folder), "estimate_clock_offset=true",
@@ -110,18 +111,19 @@ def test_the_command_prints_the_offset_of_a_written_dataset(
 
 
 def test_noise_free_offset_is_exact_to_the_statistic_s_own_bias() -> None:
-    # measured noise-free: 30.15 ms (sigma 1.3 ms) and the pose within 0.39 cm / 0.016 deg,
-    # the statistic's own noise-free offset on this street at 414 x 125
+    # measured noise-free: 30.06 ms (sigma 1.17 ms) and the pose within 0.13 cm / 0.010
+    # deg, the statistic's own noise-free offset on this street at 414 x 125 (0.39 cm /
+    # 0.016 deg before the final search along the information's axes)
     err, diag = mi_from_truth(_street(0.03, noise=False), estimate_clock_offset=True)
     assert abs(diag["clock_offset_ms"] - 30.0) < 1.0
-    assert np.all(np.abs(err[:3]) < 0.6) and np.all(np.abs(err[3:]) < 0.03)
+    assert np.all(np.abs(err[:3]) < 0.25) and np.all(np.abs(err[3:]) < 0.015)
 
 
 def test_the_frame_jackknife_adds_the_frames_spread_of_the_offset() -> None:
     # three stops at 207 x 63 (16 px blocks, so that the covariance has enough of them),
     # from the truth: each leave-one-out run estimates its own offset; their spread joins
     # the model's sigma (as the pose's jackknife covariance joins the CRLB's). Measured:
-    # 28.14 ms; the three 25.83-32.56 ms, a jackknife of 4.24 ms; sigma 7.47 ms
+    # 29.05 ms; the three 24.19-32.32 ms, a jackknife of 5.32 ms; sigma 8.10 ms
     _, diag = mi_from_truth(_street(0.03, n_scans=3, width=207, height=63),
                             estimate_clock_offset=True, frame_jackknife=True,
                             covariance_block_px=16.0)

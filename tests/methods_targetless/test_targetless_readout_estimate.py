@@ -43,7 +43,7 @@ def _readout_ms(diag: dict[str, Any]) -> tuple[float, float]:
 
 
 def test_noise_free_the_readout_is_the_true_one() -> None:
-    # measured on 6 stops: 29.74 ms (sigma 2.2 ms), the pose 0.08 cm / 0.003 deg off (on 10
+    # measured on 6 stops: 29.49 ms (sigma 2.2 ms), the pose 0.06 cm / 0.002 deg off (on 10
     # stops 30.04 ms, and 0.20 cm: the statistic's own noise-free bias at 414 x 125, the
     # same pose as with 30.04 ms given)
     err, diag = mi_from_truth(_street(noise=False, n_scans=6), estimate_rolling_shutter=True)
@@ -53,8 +53,8 @@ def test_noise_free_the_readout_is_the_true_one() -> None:
 
 
 def test_a_global_shutter_is_found_at_zero() -> None:
-    # 0 is the readout's own bound, not the search's: measured 2.09 +- 1.48 ms on 3 stops
-    # (0.64 +- 2.16 ms on 6)
+    # 0 is the readout's own bound, not the search's: measured 2.09 +- 1.50 ms on 3 stops
+    # (0.64 +- 2.16 ms on 6, before the final search along the information's axes)
     _, diag = mi_from_truth(_street(readout=0.0, n_scans=3), estimate_rolling_shutter=True)
     readout, sigma = _readout_ms(diag)
     assert 0.0 <= readout < 3.0 * sigma and sigma < 3.0
@@ -63,10 +63,11 @@ def test_a_global_shutter_is_found_at_zero() -> None:
 def test_with_the_clock_offset_both_are_found() -> None:
     # The clock offset found at readout 0 takes the rows' mean delay (38 ms here); the
     # readout's profile keeps that mean, along the ridge of best offsets, and the offset is
-    # taken again at the readout found. measured on 4 stops: readout 35.3 +- 3.5 ms, offset
-    # 17.25 +- 2.22 ms, the pose within 0.73 cm (on 6 stops 31.2 +- 4.4 and 18.97 +- 2.51
-    # ms, 0.38 cm; on 10 stops 29.5 +- 2.4 and 20.55 +- 1.49 ms; with the ridge's slope
-    # from the points' mean row alone 25.3 and 23.08 ms)
+    # taken again at the readout found. measured on 4 stops: readout 34.1 +- 3.4 ms, offset
+    # 18.14 +- 2.14 ms, the pose within 0.87 cm (before the final search along the
+    # information's axes: 35.3 +- 3.5 and 17.25 +- 2.22 ms, 0.73 cm; on 6 stops 31.2 +- 4.4
+    # and 18.97 +- 2.51 ms, 0.38 cm; on 10 stops 29.5 +- 2.4 and 20.55 +- 1.49 ms; with the
+    # ridge's slope from the points' mean row alone 25.3 and 23.08 ms)
     err, diag = mi_from_truth(_street(image_delay=0.02, n_scans=4),
                               estimate_rolling_shutter=True, estimate_clock_offset=True)
     readout, r_sigma = _readout_ms(diag)
@@ -101,9 +102,9 @@ def test_the_cost_s_readout_moves_the_same_points_as_the_pairs_(rolling: Simulat
 def test_the_readout_is_found_with_the_pose_and_the_command_says_so(
     rolling: SimulatedDataset, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    # The command started at the truth (--init, no global stage). Measured: 30.37 +- 1.40
-    # ms, the pose 0.21 cm / 0.010 deg off (as a global shutter 8.9 cm along the optical
-    # axis; with the readout given 0.07 cm).
+    # The command started at the truth (--init, no global stage). Measured: 30.73 +- 1.36
+    # ms, the pose 0.38 cm / 0.010 deg off (as a global shutter 8.9 cm along the optical
+    # axis; with the readout given 0.08 cm).
     folder = write_dataset("scan-image", rolling.observations, tmp_path / "ds")
     truth = save_result(rolling.truth, tmp_path / "t.yaml")
     out = tmp_path / "r.yaml"

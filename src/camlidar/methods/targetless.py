@@ -1092,6 +1092,14 @@ def calibrate_scan_image(
             elif final_step > 0 and config["optimizer"] != "none":
                 # without an optimizer the local stage polishes nothing either
                 T = polish(cost, T, at_offset)
+    elif (clock is not None or readout_fit is not None) and final_step > 0 \
+            and config["optimizer"] != "none":
+        # A timing fit without a readout to take the rows again (a clock offset alone, or
+        # a readout found at 0): its pose is a profile search's, along the axes only. The
+        # final search, as every other result gets, at the fitted offset.
+        timing_fit = clock if clock is not None else readout_fit
+        assert timing_fit is not None
+        T = polish(cost, T, timing_fit.cost)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
