@@ -157,9 +157,8 @@ def main() -> int:
         if args.kitti:
             report["kitti"] = _kitti(args.kitti_frames, args.kitti_cameras, args.jackknife)
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
-    out = out_path
-    out.write_text(json.dumps(report, indent=1))
-    print(f"wrote {out}")
+    out_path.write_text(json.dumps(report, indent=1))
+    print(f"wrote {out_path}")
     return 0
 
 

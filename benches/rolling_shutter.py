@@ -204,10 +204,9 @@ def main() -> int:
                  ", readout {mean_ms:.2f} +- {std_ms:.2f} ms (median sigma {median_sigma_ms:.2f}"
                  " ms, {within_3_sigma} within 3 sigma)".format(**s["readout"])))
     print(f"load average at end: {os.getloadavg()[0]:.1f}")
-    out = out_path
-    out.write_text(json.dumps({"command": sys.argv, "trials": rows, "summary": summary},
-                              indent=1))
-    print(f"wrote {out}")
+    out_path.write_text(json.dumps({"command": sys.argv, "trials": rows, "summary": summary},
+                                   indent=1))
+    print(f"wrote {out_path}")
     return 0
 
 

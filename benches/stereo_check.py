@@ -242,9 +242,8 @@ def main() -> int:
                   f"{best['median_abs_r_px']:.3f} px")
             rows[name] = trials
         report["sets"][label] = {"residual_by_depth": bins, "fits": rows}
-    out = out_path
-    out.write_text(json.dumps(report, indent=1))
-    print(f"\nwrote {out}")
+    out_path.write_text(json.dumps(report, indent=1))
+    print(f"\nwrote {out_path}")
     return 0
 
 
