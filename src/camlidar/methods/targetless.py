@@ -1041,7 +1041,6 @@ def calibrate_scan_image(
                                  readout_bound if estimate_readout else 0.0)
         evals += clock.evaluations
         T = clock.T
-        cost = _bounded(clock.cost, T_start, max_m, max_rad)
     readout_fit: ProfileFit | None = None
     if estimate_readout:
         assert isinstance(raw_cost, HistogramCost)
@@ -1057,11 +1056,14 @@ def calibrate_scan_image(
                 pivot if np.isfinite(pivot) else 0.5, float(clock_bound))
             evals += clock.evaluations
         evals += readout_fit.evaluations
-        last = readout_fit if clock is None else clock
-        # the cost at the fit: what the statistic is taken on when the readout found is 0
-        # (a readout above 0 takes its rows again below)
-        T, cost = last.T, _bounded(last.cost, T_start, max_m, max_rad)
         readout = readout_fit.value_s
+    # The fit the result goes on from: the offset's when there is one (with a readout, the
+    # last of the alternating fits), else the readout's. Its pose and cost are what the
+    # statistic is taken on when the readout found is 0 (one above 0 takes its rows again
+    # below).
+    timing_fit = clock if clock is not None else readout_fit
+    if timing_fit is not None:
+        T, cost = timing_fit.T, _bounded(timing_fit.cost, T_start, max_m, max_rad)
     if readout > 0.0:
         # The rows were taken at the global stage's result; at the estimate (and its clock
         # offset) they moved a little. Take them there and polish with the final search's
@@ -1092,13 +1094,10 @@ def calibrate_scan_image(
             elif final_step > 0 and config["optimizer"] != "none":
                 # without an optimizer the local stage polishes nothing either
                 T = polish(cost, T, at_offset)
-    elif (clock is not None or readout_fit is not None) and final_step > 0 \
-            and config["optimizer"] != "none":
+    elif timing_fit is not None and final_step > 0 and config["optimizer"] != "none":
         # A timing fit without a readout to take the rows again (a clock offset alone, or
         # a readout found at 0): its pose is a profile search's, along the axes only. The
         # final search, as every other result gets, at the fitted offset.
-        timing_fit = clock if clock is not None else readout_fit
-        assert timing_fit is not None
         T = polish(cost, T, timing_fit.cost)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
