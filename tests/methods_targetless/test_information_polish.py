@@ -92,3 +92,42 @@ def test_the_option_is_a_boolean() -> None:
     cfg = {**resolve_config(m, {}), "information_polish": "yes"}
     with pytest.raises(InputFormatError, match="option information_polish"):
         m.calibrate(ds.observations, cfg, None)
+
+
+def test_the_ridge_scan_reaches_the_peak_the_climbs_stop_short_of() -> None:
+    # street 10006, draw 2, 10 stops at 414 x 125, the local stage from the truth (measured):
+    # along the ridge the statistic climbs 4.5e-4 over 1 unit in small steps with bumps
+    # between them, and the compass steps (axes and information's axes) stop on the first,
+    # 0.99 units short of the peak; the ridge scan ends 0.02 units from it, +5.5e-4 higher.
+    # That peak is the statistic's own, 10 mm out in rho_y: this street's ridge offset.
+    ds = draw_spinning_lidar(spinning_lidar_scene(10006, scene="street", n_scans=10,
+                                                  width=414, height=125), 2)
+    obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)
+    m = get_method("mi")
+    local = {"global_search": False}
+    scanned = m.calibrate(obs, resolve_config(m, {**local, "ridge_scan": True}), None)
+    climbed = m.calibrate(obs, resolve_config(m, {**local, "ridge_scan": False}), None)
+    cost = make_cost("mi", prepare_pairs(reflectivity_contrast_observations(obs, m.defaults),
+                                         obs.nominal), m.defaults, 0.0)
+    unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
+    steps = np.linspace(-1.5, 1.5, 61)
+
+    def ridge_peak(T: np.ndarray) -> float:
+        v = cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps]))
+        j = int(np.argmax(v))
+        a, b, _ = np.polyfit(steps[max(j - 4, 0):j + 5], v[max(j - 4, 0):j + 5], 2)
+        return float(-b / (2 * a))
+
+    T_new, T_old = scanned.primary.T, climbed.primary.T
+    assert cost(T_new[None])[0] > cost(T_old[None])[0] + 3e-4
+    assert scanned.diagnostics["cost"] > climbed.diagnostics["cost"] + 3e-4
+    assert abs(ridge_peak(T_new)) < 0.1 < 0.6 < ridge_peak(T_old)
+
+
+def test_the_ridge_scan_option_is_a_boolean() -> None:
+    ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
+                                                  height=63), 0)
+    m = get_method("mi")
+    cfg = {**resolve_config(m, {}), "ridge_scan": "yes"}
+    with pytest.raises(InputFormatError, match="option ridge_scan"):
+        m.calibrate(ds.observations, cfg, None)

@@ -106,6 +106,7 @@ from camlidar.optim.crlb import (
 )
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
+from camlidar.optim.ridge_scan import ridge_scan
 from camlidar.progress import progress
 
 __all__ = [
@@ -182,6 +183,12 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # the statistic's Fisher information there (rounds until it stops moving): it climbs
     # the ridge of the coupled translation / pitch direction that axis steps stop on
     "information_polish": True,
+    # with information_polish: then scan the ridge along the flattest axes of a quadratic
+    # fitted to the statistic around the end (optim.ridge_scan), where the bumps stop the
+    # steps above. Off by default (README): in simulation (10 scans, 414 x 125) rho_y's std
+    # 2.06 -> 1.64 CRLB, but on KITTI drive 0005 no closer to the reference and 31 % more
+    # CPU time
+    "ridge_scan": False,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
     "estimate_clock_offset": False,
@@ -483,6 +490,10 @@ _STATISTICS = ("mi", "chi2", "nid", "edge")
 # Rounds of the final search along the Fisher information's axes (each takes the axes again
 # where the last one ended). On two simulated streets 10 rounds ended where 3 did.
 _INFORMATION_ROUNDS = 3
+# Ridge scans of the final search (each from where the last climb ended), and the rng stream
+# of their quadratic's samples beside the option ``seed``.
+_RIDGE_ROUNDS = 3
+_RIDGE_STREAM = 1
 
 
 def _init_uncertainty(config: Mapping[str, Any]) -> tuple[float, float] | None:
@@ -749,6 +760,9 @@ def calibrate_scan_image(
     if not isinstance(information_polish, bool):
         raise InputFormatError(
             f"option information_polish: expected true or false, got {information_polish!r}")
+    ridge = config.get("ridge_scan", False)
+    if not isinstance(ridge, bool):
+        raise InputFormatError(f"option ridge_scan: expected true or false, got {ridge!r}")
     if not isinstance(config.get("rough_guess_check", False), bool):
         raise InputFormatError(
             "option rough_guess_check: expected true or false, got "
@@ -969,7 +983,9 @@ def calibrate_scan_image(
         """The final compass search with sub-unit steps (``final_step``) from ``T0``; with
         ``information_polish`` (histogram statistics, ``raw`` the cost ``c`` bounds) then
         along the principal axes of the Fisher information, taken again after each round
-        that moved (at most _INFORMATION_ROUNDS)."""
+        that moved (at most _INFORMATION_ROUNDS); with ``ridge_scan`` too, then ridge scans
+        (``optim.ridge_scan``), each higher point found climbed again the same way (at most
+        _RIDGE_ROUNDS)."""
         nonlocal evals
         fchart = PoseChart(T0)
         fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
@@ -977,6 +993,30 @@ def calibrate_scan_image(
         T1 = fchart.transform(fine.s)
         if not (information_polish and isinstance(raw, HistogramCost)):
             return T1
+        T1 = climb_information_axes(c, T1, raw)
+        if not ridge:
+            return T1
+        # Then along the ridge as a quadratic over a wider box sees it, where the steps
+        # above stop on its bumps; each move climbs again (the same rng every call, so the
+        # result does not depend on how often the final search ran before).
+        rng_ridge = np.random.default_rng((int(config["seed"]), _RIDGE_STREAM))
+        for _ in range(_RIDGE_ROUNDS):
+            ch = PoseChart(T1)
+            r_scan = ridge_scan(c, ch, rng_ridge)
+            evals += r_scan.evaluations
+            if not np.any(r_scan.s):
+                break
+            T0 = ch.transform(r_scan.s)
+            fchart = PoseChart(T0)
+            fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
+            evals += fine.evaluations
+            T1 = climb_information_axes(c, fchart.transform(fine.s), raw)
+        return T1
+
+    def climb_information_axes(c: BatchObjective, T1: F64, raw: HistogramCost) -> F64:
+        """The compass search along the Fisher information's principal axes at ``T1``,
+        taken again where each round ended (at most _INFORMATION_ROUNDS)."""
+        nonlocal evals
         # Measured on simulated streets (README, 10 stops at 414 x 125, 40 trials): the
         # axis search ended up to 0.7 units short of the peak along the ridge; these rounds
         # took rho_y's spread from 2.17 to 1.93 mm (1.50 to 1.32 CRLB) and rho_x's from 2.52
