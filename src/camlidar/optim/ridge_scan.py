@@ -1,9 +1,9 @@
 """Line scans along the flattest directions of a quadratic fitted around a pose.
 
 A local search stops on any bump. On the flat ridge of a statistical cost (a camera's
-translation down against its pitch, which leaves points at one depth in place) the cost has
-bumps of about 10⁻⁴ of its value a few millimetres apart, and compass steps of any size stop
-on them, also along the Fisher information's axes (which need not follow the ridge, since
+translation down against its pitch, which leaves points at one depth in place) MI has bumps
+about 10⁻⁴ high (on a value of about 0.2) a few millimetres apart, and compass steps of any
+size stop on them, also along the Fisher information's axes (which need not follow the ridge, since
 the information sees only the cost's local gradients). A quadratic fitted by least squares
 to the cost over a box a few steps wide sees through the bumps: its flattest directions are
 the ridge, and a scan along them finds where the ridge is higher.
