@@ -3,10 +3,10 @@
 A local search stops on any bump. On the flat ridge of a statistical cost (a camera's
 translation down against its pitch, which leaves points at one depth in place) MI has bumps
 about 10⁻⁴ high (on a value of about 0.2) a few millimetres apart, and compass steps of any
-size stop on them, also along the Fisher information's axes (which need not follow the ridge, since
-the information sees only the cost's local gradients). A quadratic fitted by least squares
-to the cost over a box a few steps wide sees through the bumps: its flattest directions are
-the ridge, and a scan along them finds where the ridge is higher.
+size stop on them, also along the Fisher information's axes, which need not follow the
+ridge (the information sees only the cost's local gradients). A quadratic fitted by least
+squares to the cost over a box a few steps wide sees through the bumps: its flattest
+directions are the ridge, and a scan along them finds where the ridge is higher.
 """
 
 from __future__ import annotations
@@ -74,10 +74,14 @@ def ridge_scan(
     """Scan ``f`` along the ``directions`` flattest axes of a quadratic fitted around ``chart``.
 
     The quadratic is fitted to ``samples`` points drawn uniformly from the box ``±radius``
-    (chart units: 1 = 1 cm / 0.1 deg at the default scale) about the chart's origin; the scan
-    takes points ``step`` apart over ``±half_width`` along each of its ``directions``
-    eigenvectors of largest (least negative) curvature. Both are one batch each. Returns the
-    best point scored, the origin (``s`` = 0) when nothing scored higher than it.
+    (chart units: 1 = 1 cm / 0.1 deg at the default scale) about the chart's origin. With
+    ``refine`` it is fitted again to ``samples`` points in a box along that fit's
+    eigenvectors, its half-widths following their curvatures (``_refined_radii``): a peak
+    that flattens away from its top tilts the first fit. The scan takes points ``step``
+    apart over ``±half_width`` along each of the last fit's ``directions`` eigenvectors of
+    largest (least negative) curvature. Each fit's samples and the scan are one batch each.
+    Returns the best point scored (the fits' samples included), the origin (``s`` = 0) when
+    nothing scored higher than it.
     """
     S = rng.uniform(-radius, radius, (samples, 6))
     v = np.asarray(chart.evaluate(f, np.vstack([np.zeros((1, 6)), S])), dtype=np.float64)
