@@ -9,7 +9,8 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from camlidar.costs.scan_image_cost import prepare_pairs
+from camlidar.costs.scan_image_cost import HistogramCost, prepare_pairs
+from camlidar.data.scan_image import ScanImageObservations
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
@@ -34,6 +35,28 @@ def _ridge(chart: PoseChart) -> Callable[[np.ndarray], np.ndarray]:
         d = np.array([chart.coords(t) for t in T]) - _TOP
         return -0.5 * np.einsum("mi,ij,mj->m", d, _H, d)
     return f
+
+
+def _default_cost(obs: ScanImageObservations) -> HistogramCost:
+    """`mi`'s default statistic at the finest level on ``obs``, its points taken at the
+    nominal (the truth in these tests)."""
+    d = get_method("mi").defaults
+    cost = make_cost("mi", prepare_pairs(reflectivity_contrast_observations(obs, d),
+                                         obs.nominal), d, 0.0)
+    assert isinstance(cost, HistogramCost)
+    return cost
+
+
+def _ridge_peak(cost: HistogramCost, T: np.ndarray, half_width: float) -> float:
+    """Where ``cost`` peaks along the ridge through ``T``, in ridge units (a unit: 8.6 mm
+    down and 0.051 deg of pitch, which keeps points 10 m deep in place): a parabola through
+    the 9 best-centred of the points 0.05 units apart over ``±half_width``."""
+    unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
+    steps = np.linspace(-half_width, half_width, round(40 * half_width) + 1)
+    v = cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps]))
+    j = int(np.argmax(v))
+    a, b, _ = np.polyfit(steps[max(j - 4, 0):j + 5], v[max(j - 4, 0):j + 5], 2)
+    return float(-b / (2 * a))
 
 
 def test_axis_steps_stop_on_a_diagonal_ridge_and_its_principal_axes_do_not() -> None:
@@ -70,19 +93,9 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     new = m.calibrate(obs, resolve_config(m, local), None).primary.T
     old = m.calibrate(obs, resolve_config(m, {**local, "information_polish": False}),
                       None).primary.T
-    cost = make_cost("mi", prepare_pairs(reflectivity_contrast_observations(obs, m.defaults),
-                                         obs.nominal), m.defaults, 0.0)
-    unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
-    steps = np.linspace(-1.0, 1.0, 41)
-
-    def ridge_peak(T: np.ndarray) -> float:
-        v = cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps]))
-        j = int(np.argmax(v))
-        a, b, _ = np.polyfit(steps[max(j - 4, 0):j + 5], v[max(j - 4, 0):j + 5], 2)
-        return float(-b / (2 * a))
-
+    cost = _default_cost(obs)
     assert cost(new[None])[0] > cost(old[None])[0]
-    assert abs(ridge_peak(new)) < 0.1 < 0.3 < abs(ridge_peak(old))
+    assert abs(_ridge_peak(cost, new, 1.0)) < 0.1 < 0.3 < abs(_ridge_peak(cost, old, 1.0))
 
 
 def test_the_option_is_a_boolean() -> None:
@@ -107,21 +120,11 @@ def test_the_ridge_scan_reaches_the_peak_the_climbs_stop_short_of() -> None:
     local = {"global_search": False}
     scanned = m.calibrate(obs, resolve_config(m, {**local, "ridge_scan": True}), None)
     climbed = m.calibrate(obs, resolve_config(m, {**local, "ridge_scan": False}), None)
-    cost = make_cost("mi", prepare_pairs(reflectivity_contrast_observations(obs, m.defaults),
-                                         obs.nominal), m.defaults, 0.0)
-    unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
-    steps = np.linspace(-1.5, 1.5, 61)
-
-    def ridge_peak(T: np.ndarray) -> float:
-        v = cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps]))
-        j = int(np.argmax(v))
-        a, b, _ = np.polyfit(steps[max(j - 4, 0):j + 5], v[max(j - 4, 0):j + 5], 2)
-        return float(-b / (2 * a))
-
+    cost = _default_cost(obs)
     T_new, T_old = scanned.primary.T, climbed.primary.T
     assert cost(T_new[None])[0] > cost(T_old[None])[0] + 3e-4
     assert scanned.diagnostics["cost"] > climbed.diagnostics["cost"] + 3e-4
-    assert abs(ridge_peak(T_new)) < 0.1 < 0.6 < ridge_peak(T_old)
+    assert abs(_ridge_peak(cost, T_new, 1.5)) < 0.1 < 0.6 < _ridge_peak(cost, T_old, 1.5)
 
 
 def test_the_ridge_scan_option_is_a_boolean() -> None:
