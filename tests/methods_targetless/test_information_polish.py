@@ -98,12 +98,13 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     assert abs(_ridge_peak(cost, new, 1.0)) < 0.1 < 0.3 < abs(_ridge_peak(cost, old, 1.0))
 
 
-def test_the_option_is_a_boolean() -> None:
+@pytest.mark.parametrize("option", ["information_polish", "ridge_scan"])
+def test_the_option_is_a_boolean(option: str) -> None:
     ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
                                                   height=63), 0)
     m = get_method("mi")
-    cfg = {**resolve_config(m, {}), "information_polish": "yes"}
-    with pytest.raises(InputFormatError, match="option information_polish"):
+    cfg = {**resolve_config(m, {}), option: "yes"}
+    with pytest.raises(InputFormatError, match=f"option {option}"):
         m.calibrate(ds.observations, cfg, None)
 
 
@@ -125,12 +126,3 @@ def test_the_ridge_scan_reaches_the_peak_the_climbs_stop_short_of() -> None:
     assert cost(T_new[None])[0] > cost(T_old[None])[0] + 3e-4
     assert scanned.diagnostics["cost"] > climbed.diagnostics["cost"] + 3e-4
     assert abs(_ridge_peak(cost, T_new, 1.5)) < 0.1 < 0.6 < _ridge_peak(cost, T_old, 1.5)
-
-
-def test_the_ridge_scan_option_is_a_boolean() -> None:
-    ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
-                                                  height=63), 0)
-    m = get_method("mi")
-    cfg = {**resolve_config(m, {}), "ridge_scan": "yes"}
-    with pytest.raises(InputFormatError, match="option ridge_scan"):
-        m.calibrate(ds.observations, cfg, None)
