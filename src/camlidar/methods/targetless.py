@@ -980,21 +980,12 @@ def calibrate_scan_image(
         cost_cache.clear()
 
     def polish(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
-        """The final compass search with sub-unit steps (``final_step``) from ``T0``; with
-        ``information_polish`` (histogram statistics, ``raw`` the cost ``c`` bounds) then
-        along the principal axes of the Fisher information, taken again after each round
-        that moved (at most _INFORMATION_ROUNDS); with ``ridge_scan`` too, then ridge scans
-        (``optim.ridge_scan``), each higher point found climbed again the same way (at most
-        _RIDGE_ROUNDS)."""
+        """The final search from ``T0`` (``climb``); with ``ridge_scan`` too (histogram
+        statistics with ``information_polish``), then ridge scans (``optim.ridge_scan``),
+        each higher point found climbed again (at most _RIDGE_ROUNDS)."""
         nonlocal evals
-        fchart = PoseChart(T0)
-        fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
-        evals += fine.evaluations
-        T1 = fchart.transform(fine.s)
-        if not (information_polish and isinstance(raw, HistogramCost)):
-            return T1
-        T1 = climb_information_axes(c, T1, raw)
-        if not ridge:
+        T1 = climb(c, T0, raw)
+        if not (ridge and information_polish and isinstance(raw, HistogramCost)):
             return T1
         # Then along the ridge as a quadratic over a wider box sees it, where the steps
         # above stop on its bumps; each move climbs again (the same rng every call, so the
@@ -1006,12 +997,21 @@ def calibrate_scan_image(
             evals += r_scan.evaluations
             if not np.any(r_scan.s):
                 break
-            T0 = ch.transform(r_scan.s)
-            fchart = PoseChart(T0)
-            fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
-            evals += fine.evaluations
-            T1 = climb_information_axes(c, fchart.transform(fine.s), raw)
+            T1 = climb(c, ch.transform(r_scan.s), raw)
         return T1
+
+    def climb(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
+        """The compass search with sub-unit steps (``final_step``) from ``T0``; with
+        ``information_polish`` (histogram statistics, ``raw`` the cost ``c`` bounds) then
+        along the principal axes of the Fisher information (``climb_information_axes``)."""
+        nonlocal evals
+        fchart = PoseChart(T0)
+        fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
+        evals += fine.evaluations
+        T1 = fchart.transform(fine.s)
+        if not (information_polish and isinstance(raw, HistogramCost)):
+            return T1
+        return climb_information_axes(c, T1, raw)
 
     def climb_information_axes(c: BatchObjective, T1: F64, raw: HistogramCost) -> F64:
         """The compass search along the Fisher information's principal axes at ``T1``,

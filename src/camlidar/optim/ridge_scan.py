@@ -85,20 +85,20 @@ def ridge_scan(
     """
     S = rng.uniform(-radius, radius, (samples, 6))
     v = np.asarray(chart.evaluate(f, np.vstack([np.zeros((1, 6)), S])), dtype=np.float64)
-    best_s, best_v = np.zeros(6), float(v[0])
-    evals = samples + 1
-    S_all, v_all = S, v[1:]
+    v0 = float(v[0])
     try:
         _, H = quadratic_fit(S, v[1:])
     except ValueError:
-        return RidgeScan(best_s, best_v, evals)
+        return RidgeScan(np.zeros(6), v0, samples + 1)
+    # every point scored, the scan's lines first (a tie goes to them), then the fits' samples
+    points, values = [S], [v[1:]]
     w, V = np.linalg.eigh(H)  # ascending: the flattest directions (least negative) last
     if refine:
         r = _refined_radii(w, radius, half_width)
         S2 = (rng.uniform(-1.0, 1.0, (samples, 6)) * r) @ V.T
         v2 = np.asarray(chart.evaluate(f, S2), dtype=np.float64)
-        evals += samples
-        S_all, v_all = np.vstack([S, S2]), np.concatenate([v[1:], v2])
+        points.append(S2)
+        values.append(v2)
         try:
             _, H = quadratic_fit(S2, v2)
             w, V = np.linalg.eigh(H)
@@ -107,16 +107,14 @@ def ridge_scan(
     t = np.arange(-half_width, half_width + 0.5 * step, step)
     t = t[np.abs(t) > 0.5 * step]  # the origin is scored already
     line = np.vstack([t[:, None] * V[:, -1 - i][None] for i in range(directions)])
-    lv = np.asarray(chart.evaluate(f, line), dtype=np.float64)
-    evals += line.shape[0]
-    j = int(np.argmax(np.where(np.isfinite(lv), lv, -np.inf)))
-    if lv[j] > best_v:
-        best_s, best_v = line[j], float(lv[j])
-    # a sample of the fit may itself be the highest point seen
-    k = int(np.argmax(np.where(np.isfinite(v_all), v_all, -np.inf)))
-    if v_all[k] > best_v:
-        best_s, best_v = S_all[k], float(v_all[k])
-    return RidgeScan(best_s, best_v, evals)
+    points.insert(0, line)
+    values.insert(0, np.asarray(chart.evaluate(f, line), dtype=np.float64))
+    P, pv = np.vstack(points), np.concatenate(values)
+    evals = 1 + P.shape[0]
+    k = int(np.argmax(np.where(np.isfinite(pv), pv, -np.inf)))
+    if pv[k] > v0:
+        return RidgeScan(P[k], float(pv[k]), evals)
+    return RidgeScan(np.zeros(6), v0, evals)
 
 
 def _refined_radii(w: F64, radius: float, half_width: float) -> F64:
