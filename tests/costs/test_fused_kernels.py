@@ -75,12 +75,13 @@ def test_kernel_bit_equal_across_flushes_and_pairs(soft: bool) -> None:
         assert np.array_equal(hist[m], ref)
 
 
-@pytest.mark.parametrize("ny", [100, 300])
+@pytest.mark.parametrize("ny", [100, 200, 300])
 def test_kernel_bit_equal_for_other_fraction_widths(ny: int) -> None:
-    # 100 grey bins: 25 fraction bits (the 65-128-bin copy of the vote loop); 300: 23, which
-    # no specialised copy covers (the general one). Non-square histograms, images of two
-    # sizes, odd point counts (the vote loop's unrolled remainder), one and two candidates.
-    # Every point is in view, so each must cast exactly one vote.
+    # 100 grey bins: 25 fraction bits (the 65-128-bin version of the kernel); 200: 24 (the
+    # 129-256-bin one); 300: 23, which no specialised version covers (the general one).
+    # Non-square histograms, images of two sizes, odd point counts (the vote loop's
+    # unrolled remainder), one and two candidates. Every point is in view, so each must
+    # cast exactly one vote.
     rng = np.random.default_rng(11)
     sizes = [2049, 777, 1]
     n = sum(sizes)

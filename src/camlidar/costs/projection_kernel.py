@@ -592,7 +592,6 @@ def _flush(acc: NDArray[np.int64], ny: int, fb: int, hist: NDArray[np.float64]) 
             prev = sf
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
 def scan_histogram_kernel(
     P3: NDArray[np.float32],  # (3, N) lidar points x, y, z rows, all pairs concatenated
     xbin: NDArray[np.uint8],  # (N,) reflectivity bin of each point
@@ -613,47 +612,59 @@ def scan_histogram_kernel(
     :func:`quantise_image` makes them (nothing is clamped). Fewer than :data:`MAX_VOTES`
     points per call.
     """
-    if T.shape[0] > 1:
-        _scan_many(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
-    else:
-        _scan_one(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
+    ny = hist.shape[2]
+    fb = _FB_OF_BINS.get(ny)
+    if fb is None:
+        fb = _FB_OF_BINS.setdefault(ny, int(image_frac_bits(ny)) + 2 * WEIGHT_BITS)
+    kernels = _SCAN_MANY if T.shape[0] > 1 else _SCAN_ONE
+    kernels.get(fb, kernels[0])(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
 
 
-# The kernel proper, compiled twice: for several candidates stage 1 runs 512-bit wide where
-# the CPU has such vectors (4-5 % faster for 13 candidates); for one candidate the wide
-# version was no faster with the points in cache and 3-4 % slower with 10^7 points
-# streaming from memory, so it stays 256-bit.
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _scan_many(
-    P3: NDArray[np.float32],
-    xbin: NDArray[np.uint8],
-    starts: NDArray[np.int64],
-    T: NDArray[np.float32],
-    intr: NDArray[np.float32],
-    img: NDArray[np.uint16],
-    img_off: NDArray[np.int64],
-    img_wh: NDArray[np.int64],
-    soft: bool,
-    hist: NDArray[np.float64],
-) -> None:
-    _wide_vectors()
-    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, _vector_gathers())
+# Fraction width fb of the grey bins (hist.shape[2]) seen so far.
+_FB_OF_BINS: dict[int, int] = {}
+
+_ScanKernel = Callable[..., None]
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False)
-def _scan_one(
-    P3: NDArray[np.float32],
-    xbin: NDArray[np.uint8],
-    starts: NDArray[np.int64],
-    T: NDArray[np.float32],
-    intr: NDArray[np.float32],
-    img: NDArray[np.uint16],
-    img_off: NDArray[np.int64],
-    img_wh: NDArray[np.int64],
-    soft: bool,
-    hist: NDArray[np.float64],
-) -> None:
-    _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, False)
+def _scan_kernel(body: Callable[..., None], name: str) -> _ScanKernel:
+    """``body`` compiled (and cached) under its own ``name``, as one version of the kernel."""
+    body.__name__ = body.__qualname__ = name
+    return cast("_ScanKernel", numba.njit(cache=True, nogil=True, boundscheck=False)(body))
+
+
+# The kernel proper, one version per number of candidates (one or several) and fraction
+# width fb (26, 25, 24 and any other), each compiled on first use with only its own stage 2
+# (fb is a constant in its body, so the other widths' branches are pruned before typing):
+# a first evaluation at 64 grey bins compiles the 26 versions alone, not all eight stage-2
+# loops. For several candidates stage 1 runs 512-bit wide where the CPU has such vectors
+# (4-5 % faster for 13 candidates); for one candidate the wide version was no faster with
+# the points in cache and 3-4 % slower with 10^7 points streaming from memory, so it stays
+# 256-bit.
+def _scan_one_version(fbc: int) -> _ScanKernel:
+    def scan(P3: NDArray[np.float32], xbin: NDArray[np.uint8], starts: NDArray[np.int64],
+             T: NDArray[np.float32], intr: NDArray[np.float32], img: NDArray[np.uint16],
+             img_off: NDArray[np.int64], img_wh: NDArray[np.int64], soft: bool,
+             hist: NDArray[np.float64]) -> None:
+        _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, False, fbc)
+
+    return _scan_kernel(scan, f"_scan_one_fb{fbc}")
+
+
+def _scan_many_version(fbc: int) -> _ScanKernel:
+    def scan(P3: NDArray[np.float32], xbin: NDArray[np.uint8], starts: NDArray[np.int64],
+             T: NDArray[np.float32], intr: NDArray[np.float32], img: NDArray[np.uint16],
+             img_off: NDArray[np.int64], img_wh: NDArray[np.int64], soft: bool,
+             hist: NDArray[np.float64]) -> None:
+        _wide_vectors()
+        _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist,
+                   _vector_gathers(), fbc)
+
+    return _scan_kernel(scan, f"_scan_many_fb{fbc}")
+
+
+# fb -> version; 0 is the version for any other fb.
+_SCAN_ONE = {fbc: _scan_one_version(fbc) for fbc in (26, 25, 24, 0)}
+_SCAN_MANY = {fbc: _scan_many_version(fbc) for fbc in (26, 25, 24, 0)}
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -669,11 +680,14 @@ def _scan_body(
     soft: bool,
     hist: NDArray[np.float64],
     gathered: bool,
+    fbc: int,
 ) -> None:
     """The body of :func:`scan_histogram_kernel` (inlined into each compiled version).
 
     ``gathered``: stage 2 through vector gathers (:func:`_vote_gathered`) rather than
-    the scalar loop; the same votes.
+    the scalar loop; the same votes. ``fbc``: the fraction width this version is for (26,
+    25 or 24; 0 for any other), a constant of the version, so that it calls (and compiles)
+    only that width's stage 2.
     """
     M = T.shape[0]
     ny = hist.shape[2]
@@ -715,20 +729,24 @@ def _scan_body(
                     fx, fy, cx, cy, W, H, ny, Q, A, B, R,
                 )  # fmt: skip
                 ahead = _AHEAD if m == 0 else 0
+                # fb == fbc always (the dispatcher picks the version by fb); the test in
+                # the loop is kept because this layout measured fastest (without it the
+                # one-candidate pass was 4-9 % slower), and the general loop after it is
+                # compiled once for every version.
                 if gathered:
-                    if fb == 26:
+                    if fbc == 26 and fb == 26:
                         _gathered_fb26(im, W, n, buf, P1, soft, ahead, acc[m])
-                    elif fb == 25:
+                    elif fbc == 25 and fb == 25:
                         _gathered_fb25(im, W, n, buf, P1, soft, ahead, acc[m])
-                    elif fb == 24:
+                    elif fbc == 24 and fb == 24:
                         _gathered_fb24(im, W, n, buf, P1, soft, ahead, acc[m])
                     else:
                         _gathered_any(im, W, n, buf, P1, soft, ahead, fb, acc[m])
-                elif fb == 26:
+                elif fbc == 26 and fb == 26:
                     _vote_chunk_fb26(im, W, n, buf, soft, ahead, acc[m])
-                elif fb == 25:
+                elif fbc == 25 and fb == 25:
                     _vote_chunk_fb25(im, W, n, buf, soft, ahead, acc[m])
-                elif fb == 24:
+                elif fbc == 24 and fb == 24:
                     _vote_chunk_fb24(im, W, n, buf, soft, ahead, acc[m])
                 else:
                     _vote_chunk_any(im, W, n, buf, soft, ahead, fb, acc[m])
