@@ -35,6 +35,7 @@ from threadpoolctl import threadpool_limits
 from _output import output_path
 from _pose_error import pose_error
 from _shared_data import DATA
+from camlidar.errors import CalibrationError
 from camlidar.methods.registry import get_method, resolve_config
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
@@ -62,7 +63,15 @@ def _simulation(args: argparse.Namespace) -> list[dict[str, Any]]:
                                      image_delay=args.delay)
         T_true = ds.truth.primary.T
         plain, t_plain = _calibrate(ds.observations)
-        est, t_est = _calibrate(ds.observations, estimate_clock_offset=True)
+        try:
+            est, t_est = _calibrate(ds.observations, estimate_clock_offset=True)
+        except CalibrationError as exc:  # e.g. the offset's profile highest at its bound
+            po = pose_error(plain.primary.T, T_true)
+            rows.append({"seed": seed, "refused": str(exc), "pose_without": po,
+                         "seconds_without": t_plain})
+            print(f"  {seed:4d} | refused: {exc} | without {po[0]:.3f} / {po[1]:.2f}",
+                  flush=True)
+            continue
         d = est.diagnostics
         err_ms = d["clock_offset_ms"] - 1000 * args.delay
         sigma = d.get("clock_offset_sigma_ms", float("nan"))
@@ -76,6 +85,14 @@ def _simulation(args: argparse.Namespace) -> list[dict[str, Any]]:
         print(f"  {seed:4d} | {d['clock_offset_ms']:+7.2f} +- {sigma:5.2f} ({err_ms / sigma:+.2f})"
               f" | {pw[0]:.3f} / {pw[1]:.2f} | {po[0]:.3f} / {po[1]:.2f} | "
               f"{t_est:.1f} / {t_plain:.1f}", flush=True)
+    refused = [r for r in rows if "refused" in r]
+    if refused:
+        seeds = ", ".join(str(r["seed"]) for r in refused)
+        print(f"  refused: {len(refused)} / {len(rows)} (seed{'s' if len(refused) > 1 else ''} "
+              f"{seeds}); the figures below are the others'")
+    rows_all, rows = rows, [r for r in rows if "refused" not in r]
+    if not rows:
+        return rows_all
     err = np.array([r["error_ms"] for r in rows])
     sig = np.array([r["sigma_ms"] for r in rows])
     z = err / sig
@@ -92,7 +109,7 @@ def _simulation(args: argparse.Namespace) -> list[dict[str, Any]]:
           f"{int(np.sum((rot_o < 0.5) & (tr_o < 5)))} / {len(rows)} without")
     print(f"  time: median {np.median([r['seconds_with'] for r in rows]):.1f} s with, "
           f"{np.median([r['seconds_without'] for r in rows]):.1f} s without")
-    return rows
+    return rows_all
 
 
 def _kitti(frames: str, cameras: str, jackknife: bool) -> dict[str, Any] | None:
