@@ -32,7 +32,8 @@ def test_the_peak_is_found_between_grid_points() -> None:
 def test_a_peak_beyond_the_grid_grows_it_up_to_its_limit() -> None:
     grid = np.linspace(-0.05, 0.05, 9)
     with pytest.raises(CalibrationError, match=r"highest at the search bound \(\+50 ms\); the x "
-                                               "may be larger: raise x_bound_s"):
+                                               "may be larger: raise x_bound_s; or the pose it "
+                                               "was profiled from is far off"):
         _fit(0.07, grid, 4)
     grown = _fit(0.07, grid, 4, limits=(-0.05, 0.15))
     assert grown.value_s == pytest.approx(0.07, abs=2e-4)

@@ -115,7 +115,8 @@ def fit_profile(
     if b == len(points) - 1 or (b == 0 and not open_low):
         raise CalibrationError(
             f"{what}: the statistic is highest at the search bound ({1000 * points[b]:+.0f} "
-            f"ms); the {noun} may be larger: raise {bound_option}"
+            f"ms); the {noun} may be larger: raise {bound_option}; or the pose it was "
+            "profiled from is far off: start from a closer initial guess"
         )
     minimize_scalar(
         lambda d: -at(float(d), nearest_pose(float(d))),
