@@ -98,13 +98,26 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     assert abs(_ridge_peak(cost, new, 1.0)) < 0.1 < 0.3 < abs(_ridge_peak(cost, old, 1.0))
 
 
+def test_ridge_scan_auto_is_the_default_and_off_on_laser_lines() -> None:
+    # The default (None) and "auto" (as the command line gives it) are one setting: on a
+    # sweep with its rings it leaves the scan off, the same bits as false.
+    ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
+                                                  height=63), 0)
+    m = get_method("mi")
+    assert m.defaults["ridge_scan"] is None
+    runs = [m.calibrate(ds.observations, resolve_config(m, opts), None)
+            for opts in ({}, {"ridge_scan": "auto"}, {"ridge_scan": False})]
+    assert all(r.diagnostics["ridge_scan"] is False for r in runs)
+    assert all(np.array_equal(r.primary.T, runs[0].primary.T) for r in runs)
+
+
 @pytest.mark.parametrize("option", ["information_polish", "ridge_scan"])
 def test_the_option_is_a_boolean(option: str) -> None:
     ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
                                                   height=63), 0)
     m = get_method("mi")
     cfg = {**resolve_config(m, {}), option: "yes"}
-    with pytest.raises(InputFormatError, match=f"option {option}"):
+    with pytest.raises(InputFormatError, match=f"option {option}: expected true"):
         m.calibrate(ds.observations, cfg, None)
 
 

@@ -162,11 +162,16 @@ def test_shuffled_garage_calibrates_with_the_default_mi() -> None:
     # line of 4 scans)
     assert "ring indices" in shuffled.diagnostics["guidance"][-1]
     assert not any("ring indices" in g for g in ordered.diagnostics["guidance"])
+    # ridge_scan's default (auto): on for the cloud without lines only
+    assert shuffled.diagnostics["ridge_scan"] is True
+    assert ordered.diagnostics["ridge_scan"] is False
     rot, trans = _errors(shuffled.primary.T, T_true)
     rot0, trans0 = _errors(ordered.primary.T, T_true)
-    # Measured here: shuffled 0.027 deg / 0.065 cm, ordered 0.042 deg / 0.20 cm; with 5 scans,
-    # garages 1-3: shuffled 0.014-0.033 deg / 0.10-0.20 cm, ordered 0.010-0.039 deg /
-    # 0.05-0.24 cm; streets 1-3 shuffled 0.021-0.082 deg / 0.3-2.0 cm.
+    # Measured here: shuffled 0.033 deg / 0.27 cm, ordered 0.031 deg / 0.27 cm (the ridge
+    # scan found no higher point on this garage: the same pose with ridge_scan=false); with
+    # 5 scans, before the final search along the information's axes, garages 1-3: shuffled
+    # 0.014-0.033 deg / 0.10-0.20 cm, ordered 0.010-0.039 deg / 0.05-0.24 cm; streets 1-3
+    # shuffled 0.021-0.082 deg / 0.3-2.0 cm.
     assert rot < 0.1 and trans < 0.01, (rot, trans)
     assert abs(rot - rot0) < 0.05 and abs(trans - trans0) < 0.005, (rot, trans, rot0, trans0)
 
@@ -211,20 +216,29 @@ def test_shuffled_kitti_frames_keep_the_objective_peak(shared_data: Path) -> Non
 
 def test_shuffled_kitti_frames_calibrate_with_the_default_mi(shared_data: Path) -> None:
     # The whole default method on shuffled sweeps (angular contrast grid, angular edge
-    # weights), from the first +-10 cm / +-5 deg start of benches/targetless.py (rng 2024).
-    # Measured: 0.068 deg / 2.0 cm off the reference (ordered: 0.094 deg / 2.6 cm); over
-    # the benchmark's 10 starts 10 / 10 within 0.5 deg / 5 cm, 8 / 10 within 0.2 deg / 3 cm
-    # (ordered 10 / 10 and 9 / 10).
+    # weights, and so the ridge scan), from the seventh +-10 cm / +-5 deg start of
+    # benches/targetless.py (rng 2024), the one of its ten that the final search without the
+    # ridge scan left outside 0.2 deg / 3 cm. Measured: 0.064 deg / 1.6 cm off the reference,
+    # the statistic 0.004882; with ridge_scan=false 0.109 deg / 3.1 cm, 0.004673 (mostly
+    # rho_y, -2.8 against -1.2 cm). Over the ten starts 10 / 10 within 0.2 deg / 3 cm, 9 / 10
+    # with ridge_scan=false (ordered sweeps, where it stays off: 9 / 10).
     folder = shared_data / DRIVE
     if not folder.is_dir():
         pytest.skip(f"{folder} is missing")
     obs = _shuffled(read_kitti_raw(folder, {"cameras": "2", "frames": "0:20:2"}))
     T_ref = obs.nominal
     rng = np.random.default_rng(2024)
-    T0 = se3.se3_exp(np.r_[rng.uniform(-0.1, 0.1, 3), np.radians(rng.uniform(-5, 5, 3))]) @ T_ref
+    starts = [se3.se3_exp(np.r_[rng.uniform(-0.1, 0.1, 3), np.radians(rng.uniform(-5, 5, 3))])
+              @ T_ref for _ in range(7)]
+    guess = CalibrationResult("guess", (Extrinsic(starts[6], obs.rig_frame, obs.lidar_frame),))
     m = get_method("mi")
-    res = m.calibrate(obs, resolve_config(m, {}),
-                      CalibrationResult("guess", (Extrinsic(T0, obs.rig_frame, obs.lidar_frame),)))
+    res = m.calibrate(obs, resolve_config(m, {}), guess)
+    off = m.calibrate(obs, resolve_config(m, {"ridge_scan": False}), guess)
     assert res.diagnostics["reflectivity_grid"].startswith(ANGULAR_GRID)
+    assert res.diagnostics["ridge_scan"] is True and off.diagnostics["ridge_scan"] is False
     rot, trans = _errors(res.primary.T, T_ref)
-    assert rot < 0.2 and trans < 0.03, (rot, trans)
+    assert rot < 0.1 and trans < 0.022, (rot, trans)
+    rot_off, trans_off = _errors(off.primary.T, T_ref)
+    assert trans_off > 0.027, (rot_off, trans_off)
+    # the scan found a higher point of the same statistic, not another objective
+    assert res.diagnostics["cost"] > off.diagnostics["cost"] + 1e-4

@@ -185,10 +185,12 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     "information_polish": True,
     # with information_polish: then scan the ridge along the flattest axes of a quadratic
     # fitted to the statistic around the end (optim.ridge_scan), where the bumps stop the
-    # steps above. Off by default (README): in simulation (10 scans, 414 x 125) rho_y's std
-    # 2.06 -> 1.64 CRLB, but on KITTI drive 0005 no closer to the reference and 31 % more
-    # CPU time
-    "ridge_scan": False,
+    # steps above. true / false, or None (or "auto"), the default: on for clouds without
+    # laser lines (the angular contrast grid), off otherwise (README). On KITTI drive 0005
+    # in firing order it was no closer to the reference for 31 % more CPU time (in
+    # simulation, 10 scans at 414 x 125, rho_y's std 2.06 -> 1.64 CRLB); on the same frames
+    # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
+    "ridge_scan": None,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
     "estimate_clock_offset": False,
@@ -760,9 +762,16 @@ def calibrate_scan_image(
     if not isinstance(information_polish, bool):
         raise InputFormatError(
             f"option information_polish: expected true or false, got {information_polish!r}")
-    ridge = config.get("ridge_scan", False)
-    if not isinstance(ridge, bool):
-        raise InputFormatError(f"option ridge_scan: expected true or false, got {ridge!r}")
+    ridge_option = config.get("ridge_scan")
+    if ridge_option is None or ridge_option == "auto":
+        # clouds on the angular grid: there the final search stopped short of the
+        # statistic's peak next to the reference (shuffled KITTI, README)
+        ridge = pairs.frames_without_lines > 0
+    elif isinstance(ridge_option, bool):
+        ridge = ridge_option
+    else:
+        raise InputFormatError(
+            f"option ridge_scan: expected true, false or auto, got {ridge_option!r}")
     if not isinstance(config.get("rough_guess_check", False), bool):
         raise InputFormatError(
             "option rough_guess_check: expected true or false, got "
@@ -1219,6 +1228,9 @@ def calibrate_scan_image(
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
         ],
         "global_stages_skipped": skipped,
+        # whether the final search scanned the ridge (option ridge_scan, auto: clouds
+        # without laser lines)
+        "ridge_scan": bool(ridge and information_polish and isinstance(raw_cost, HistogramCost)),
         # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result
