@@ -772,6 +772,8 @@ def calibrate_scan_image(
     else:
         raise InputFormatError(
             f"option ridge_scan: expected true, false or auto, got {ridge_option!r}")
+    # the scan follows the information polish, on the histogram statistics' costs only
+    ridge = ridge and information_polish and statistic != "edge"
     if not isinstance(config.get("rough_guess_check", False), bool):
         raise InputFormatError(
             "option rough_guess_check: expected true or false, got "
@@ -989,12 +991,13 @@ def calibrate_scan_image(
         cost_cache.clear()
 
     def polish(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
-        """The final search from ``T0`` (``climb``); with ``ridge_scan`` too (histogram
-        statistics with ``information_polish``), then ridge scans (``optim.ridge_scan``),
-        each higher point found climbed again (at most _RIDGE_ROUNDS)."""
+        """The final search from ``T0`` (``climb``); with ``ridge`` (option ``ridge_scan``,
+        histogram statistics with ``information_polish``) then ridge scans
+        (``optim.ridge_scan``), each higher point found climbed again (at most
+        _RIDGE_ROUNDS)."""
         nonlocal evals
         T1 = climb(c, T0, raw)
-        if not (ridge and information_polish and isinstance(raw, HistogramCost)):
+        if not ridge:
             return T1
         # Then along the ridge as a quadratic over a wider box sees it, where the steps
         # above stop on its bumps; each move climbs again (the same rng every call, so the
@@ -1228,9 +1231,9 @@ def calibrate_scan_image(
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
         ],
         "global_stages_skipped": skipped,
-        # whether the final search scanned the ridge (option ridge_scan, auto: clouds
-        # without laser lines)
-        "ridge_scan": bool(ridge and information_polish and isinstance(raw_cost, HistogramCost)),
+        # whether the final search scans the ridge (option ridge_scan, auto: clouds
+        # without laser lines; histogram statistics with information_polish)
+        "ridge_scan": bool(ridge),
         # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result
