@@ -53,6 +53,7 @@ image per call.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -612,16 +613,16 @@ def scan_histogram_kernel(
     :func:`quantise_image` makes them (nothing is clamped). Fewer than :data:`MAX_VOTES`
     points per call.
     """
-    ny = hist.shape[2]
-    fb = _FB_OF_BINS.get(ny)
-    if fb is None:
-        fb = _FB_OF_BINS.setdefault(ny, int(image_frac_bits(ny)) + 2 * WEIGHT_BITS)
+    fb = _fraction_width(int(hist.shape[2]))
     kernels = _SCAN_MANY if T.shape[0] > 1 else _SCAN_ONE
     kernels.get(fb, kernels[0])(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist)
 
 
-# Fraction width fb of the grey bins (hist.shape[2]) seen so far.
-_FB_OF_BINS: dict[int, int] = {}
+@functools.cache
+def _fraction_width(ny: int) -> int:
+    """Fraction bits fb of a vote's bilinear sample at ``ny`` grey bins (kept per ``ny``: the
+    dispatcher asks at every evaluation)."""
+    return int(image_frac_bits(ny)) + 2 * WEIGHT_BITS
 
 _ScanKernel = Callable[..., None]
 
