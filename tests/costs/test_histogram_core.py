@@ -111,21 +111,33 @@ def test_kernel_matches_numpy_reference() -> None:
             assert ref[:, -1].sum() > 1 and ref[:, 0].sum() > 1
     w = rng.uniform(0, 1, n).astype(np.float32)
     w[::3] = 0
-    out = np.zeros((5, 2))
-    pk.edge_kernel(
-        P,
-        w,
-        np.array([0, n], dtype=np.int64),
-        T[:, None],
-        intr[None],
-        grey.reshape(-1),
-        np.array([0], dtype=np.int64),
-        np.array([[40, 30]], dtype=np.int64),
-        out,
-    )
+
+    def edge_sums(T_m: np.ndarray) -> np.ndarray:
+        out = np.zeros((T_m.shape[0], 2))
+        pk.edge_kernel(
+            np.ascontiguousarray(P.T),
+            w,
+            np.array([0, n], dtype=np.int64),
+            T_m[:, None],
+            intr[None],
+            grey.reshape(-1),
+            np.array([0], dtype=np.int64),
+            np.array([[40, 30]], dtype=np.int64),
+            out,
+        )
+        return out
+
+    out = edge_sums(T)
     for m in range(5):
         s, t = edge_sums_numpy(P, w, T[m], intr, grey)
         assert abs(out[m, 0] - s) < 1e-6 * max(1.0, abs(s)) and abs(out[m, 1] - t) < 1e-6 * t
+        # each candidate's sums are its own, over chunks of points, whatever its company
+        assert np.array_equal(edge_sums(T[m : m + 1])[0], out[m])
+    # a non-finite candidate counts no point, and the others' sums keep their bits
+    T_bad = np.concatenate([T[:2], np.full((1, 3, 4), np.nan, dtype=np.float32), T[2:]])
+    with_bad = edge_sums(T_bad)
+    assert np.array_equal(with_bad[2], [0.0, 0.0])
+    assert np.array_equal(np.delete(with_bad, 2, axis=0), out)
 
 
 def test_statistics_hand_values() -> None:

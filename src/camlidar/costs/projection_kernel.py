@@ -923,9 +923,42 @@ def _bilinear(img: NDArray[np.float32], off: int, W: int, u: np.float32,
     return g0 + b * (g1 - g0)
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
+def _edge_project_chunk(X: NDArray[np.float32], Y: NDArray[np.float32],
+                        Z: NDArray[np.float32], w: NDArray[np.float32],
+                        Tk: NDArray[np.float32], fx: np.float32, fy: np.float32,
+                        cx: np.float32, cy: np.float32, umax: np.float32, vmax: np.float32,
+                        U: NDArray[np.float32], V: NDArray[np.float32],
+                        OK: NDArray[np.bool_]) -> None:
+    """Stage 1 of :func:`edge_kernel` for a chunk's points (slices, so the loop index
+    starts at 0): each point's pixel (``U``, ``V``) and whether it counts (``OK``:
+    weighted, in front of the camera, inside the image). Branch-free over coordinate rows,
+    so that it vectorises; for the points that count, the same arithmetic as one point at
+    a time (no fast-math: a NaN candidate counts nowhere)."""
+    r00, r01, r02, t0 = Tk[0, 0], Tk[0, 1], Tk[0, 2], Tk[0, 3]
+    r10, r11, r12, t1 = Tk[1, 0], Tk[1, 1], Tk[1, 2], Tk[1, 3]
+    r20, r21, r22, t2 = Tk[2, 0], Tk[2, 1], Tk[2, 2], Tk[2, 3]
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    for r in range(X.shape[0]):
+        px = X[r]
+        py = Y[r]
+        pz = Z[r]
+        z = r20 * px + r21 * py + r22 * pz + t2
+        x = r00 * px + r01 * py + r02 * pz + t0
+        y = r10 * px + r11 * py + r12 * pz + t1
+        iz = one / (z if z > ZMIN else ZMIN)  # equals 1 / z for every point that counts
+        u = fx * (x * iz) + cx
+        v = fy * (y * iz) + cy
+        ok = (w[r] != zero) & (z > ZMIN) & (u >= zero) & (u < umax) & (v >= zero) & (v < vmax)
+        U[r] = u if ok else zero
+        V[r] = v if ok else zero
+        OK[r] = ok
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def edge_kernel(
-    P: NDArray[np.float32],  # (N, 3) lidar points, all pairs concatenated
+    P3: NDArray[np.float32],  # (3, N) lidar points, all pairs concatenated, by coordinate
     w: NDArray[np.float32],  # (N,) range-discontinuity weight of each point
     starts: NDArray[np.int64],
     T: NDArray[np.float32],  # (M, n_pairs, 3, 4)
@@ -935,9 +968,22 @@ def edge_kernel(
     img_wh: NDArray[np.int64],
     out: NDArray[np.float64],  # (M, 2): sum of w * edge, sum of w over projected points
 ) -> None:
-    """Accumulate the edge-alignment sums of every candidate into ``out``."""
+    """Accumulate the edge-alignment sums of every candidate into ``out``.
+
+    Two stages a chunk of points and candidate, as in the histogram kernel: the projection
+    vectorised (:func:`_edge_project_chunk`), then a scalar loop that samples the image
+    and adds. Each candidate's sums still add its points in the order pairs, then points
+    (one point at a time, a float64 sum), so they are the same bits as one loop over the
+    points would give.
+    """
     M = T.shape[0]
     n_pairs = starts.shape[0] - 1
+    U = np.empty(_CHUNK, dtype=np.float32)
+    V = np.empty(_CHUNK, dtype=np.float32)
+    OK = np.empty(_CHUNK, dtype=np.bool_)
+    X = P3[0]
+    Y = P3[1]
+    Z = P3[2]
     for k in range(n_pairs):
         fx = intr[k, 0]
         fy = intr[k, 1]
@@ -948,24 +994,17 @@ def edge_kernel(
         umax = np.float32(W - 1)
         vmax = np.float32(H - 1)
         off = img_off[k]
-        for i in range(starts[k], starts[k + 1]):
-            wi = w[i]
-            if wi == 0:
-                continue
-            px = P[i, 0]
-            py = P[i, 1]
-            pz = P[i, 2]
+        for c0 in range(starts[k], starts[k + 1], _CHUNK):
+            c1 = min(c0 + _CHUNK, starts[k + 1])
             for m in range(M):
-                z = T[m, k, 2, 0] * px + T[m, k, 2, 1] * py + T[m, k, 2, 2] * pz + T[m, k, 2, 3]
-                if not z > ZMIN:
-                    continue
-                x = T[m, k, 0, 0] * px + T[m, k, 0, 1] * py + T[m, k, 0, 2] * pz + T[m, k, 0, 3]
-                y = T[m, k, 1, 0] * px + T[m, k, 1, 1] * py + T[m, k, 1, 2] * pz + T[m, k, 1, 3]
-                iz = np.float32(1.0) / z
-                u = fx * (x * iz) + cx
-                v = fy * (y * iz) + cy
-                if not (u >= 0 and u < umax and v >= 0 and v < vmax):
-                    continue
-                g = _bilinear(img, off, W, u, v)
-                out[m, 0] += wi * g
-                out[m, 1] += wi
+                _edge_project_chunk(X[c0:c1], Y[c0:c1], Z[c0:c1], w[c0:c1], T[m, k],
+                                    fx, fy, cx, cy, umax, vmax, U, V, OK)
+                s = out[m, 0]
+                t = out[m, 1]
+                for r in range(c1 - c0):
+                    if OK[r]:
+                        wi = w[c0 + r]
+                        s += wi * _bilinear(img, off, W, U[r], V[r])
+                        t += wi
+                out[m, 0] = s
+                out[m, 1] = t

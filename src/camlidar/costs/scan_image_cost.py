@@ -961,6 +961,8 @@ class EdgeCost:
                 "the edge cost needs scenes with depth edges (poles, cars, building corners)"
             )
         self._P = np.ascontiguousarray(pairs.P[idx])
+        # by coordinate for the kernel, whose projection then vectorises
+        self._P3 = np.ascontiguousarray(self._P.T)
         self._w = np.ascontiguousarray(w[idx], dtype=np.float32)
         pair_of = np.searchsorted(pairs.starts, idx, side="right") - 1
         counts = np.bincount(pair_of, minlength=pairs.n_pairs)
@@ -983,7 +985,7 @@ class EdgeCost:
         out = np.zeros((M, 2), dtype=np.float64)
         if self.use_numba:
             pk.edge_kernel(
-                self._P,
+                self._P3,
                 self._w,
                 self._starts,
                 T,
