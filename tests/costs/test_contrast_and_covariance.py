@@ -7,7 +7,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from camlidar.costs.scan_image_cost import HistogramCost, local_contrast, prepare_pairs
+from camlidar.costs.scan_image_cost import (
+    HistogramCost,
+    PrepCache,
+    _edge_image,
+    _histogram_image,
+    local_contrast,
+    prepare_pairs,
+)
 from camlidar.errors import DegenerateConfigurationError
 from camlidar.geometry import se3
 from camlidar.optim.crlb import block_inflation
@@ -27,6 +34,23 @@ def test_local_contrast_ignores_regions() -> None:
     # A flat image has no contrast at all.
     assert np.all(local_contrast(np.full((20, 20), 0.4, np.float32), 3.0) == 0.0)
 
+
+
+def test_levels_share_the_blur_free_preparation_bit_for_bit() -> None:
+    # The coarse-to-fine levels differ only in the blur: through a cache each image's
+    # local contrast and edge magnitude are made once, and every level's image keeps its bits.
+    rng = np.random.default_rng(4)
+    grey = rng.uniform(0.0, 1.0, (60, 80)).astype(np.float32)
+    cache = PrepCache()
+    for blur in (0.0, 2.0, 8.0):
+        warm = _histogram_image(grey, 4.0, blur, 64, cache)
+        assert np.array_equal(warm, _histogram_image(grey, 4.0, blur, 64))
+        e_warm = _edge_image(grey, blur, cache)
+        assert np.array_equal(e_warm, _edge_image(grey, blur))
+        assert len(cache) == 2  # one local contrast, one edge magnitude
+    # a level's blur never writes into the kept magnitude
+    assert np.array_equal(_edge_image(grey, 0.0, cache), _edge_image(grey, 0.0))
+    assert not np.array_equal(_edge_image(grey, 2.0), _edge_image(grey, 0.0))
 
 def test_block_inflation_independent_and_duplicated_votes() -> None:
     rng = np.random.default_rng(0)

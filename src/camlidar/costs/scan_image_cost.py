@@ -692,23 +692,33 @@ def visibility_mask(
     return keep
 
 
-def _histogram_image(grey: F32, contrast_px: float, blur_px: float, bins: int) -> NDArray[
-        np.uint16]:
-    """A grey image as the histogram kernel samples it: local contrast, blur, fixed point."""
-    g = local_contrast(grey, contrast_px) if contrast_px > 0 else grey
+def _histogram_image(grey: F32, contrast_px: float, blur_px: float, bins: int,
+                     cache: PrepCache | None = None) -> NDArray[np.uint16]:
+    """A grey image as the histogram kernel samples it: local contrast, blur, fixed point.
+
+    The local contrast does not depend on the blur, so ``cache`` keeps it for the other
+    coarse-to-fine levels (it is most of the image's preparation)."""
+    g = (cached(cache, "local contrast", (grey,), (contrast_px,),
+                partial(local_contrast, grey, contrast_px)) if contrast_px > 0 else grey)
     if blur_px > 0:
         g = cv2.GaussianBlur(g, (0, 0), blur_px)
     return pk.quantise_image(g, bins)
 
 
-def _edge_image(grey: F32, blur_px: float) -> F32:
-    """Sobel gradient magnitude normalised to its 99th percentile, blurred, max 1."""
+def _edge_magnitude(grey: F32) -> F32:
+    """Sobel gradient magnitude normalised to its 99th percentile, at most 1."""
     gb = cv2.GaussianBlur(grey, (0, 0), 1.0)
     gx = cv2.Sobel(gb, cv2.CV_32F, 1, 0, ksize=3)
     gy = cv2.Sobel(gb, cv2.CV_32F, 0, 1, ksize=3)
     e = np.sqrt(gx * gx + gy * gy)
     e /= max(float(np.percentile(e, 99.0)), 1e-6)
-    e = np.minimum(e, 1.0)
+    return np.ascontiguousarray(np.minimum(e, 1.0), dtype=np.float32)
+
+
+def _edge_image(grey: F32, blur_px: float, cache: PrepCache | None = None) -> F32:
+    """:func:`_edge_magnitude` blurred, max 1 (``cache`` keeps the magnitude, which does
+    not depend on the blur, for the other coarse-to-fine levels; it is not changed)."""
+    e = cached(cache, "edge magnitude", (grey,), (), partial(_edge_magnitude, grey))
     if blur_px > 0:
         e = cv2.GaussianBlur(e, (0, 0), blur_px)
         e /= max(float(e.max()), 1e-6)
@@ -786,7 +796,7 @@ class HistogramCost:
         counts = np.bincount(pair_of, minlength=pairs.n_pairs)
         self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         imgs = [cached(cache, "histogram image", (g,), (contrast_px, blur_px, bins),
-                       partial(_histogram_image, g, contrast_px, blur_px, bins))
+                       partial(_histogram_image, g, contrast_px, blur_px, bins, cache))
                 for g in pairs.grey]
         self._imgs = imgs
         self._flat, self._off, self._wh = _flat_images(imgs)
@@ -968,7 +978,8 @@ class EdgeCost:
         counts = np.bincount(pair_of, minlength=pairs.n_pairs)
         self._starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         self._total = float(np.sum(self._w, dtype=np.float64))
-        imgs = [cached(cache, "edge image", (g,), (blur_px,), partial(_edge_image, g, blur_px))
+        imgs = [cached(cache, "edge image", (g,), (blur_px,),
+                       partial(_edge_image, g, blur_px, cache))
                 for g in pairs.grey]
         self._imgs = imgs
         self._flat, self._off, self._wh = _flat_images(imgs)

@@ -650,11 +650,15 @@ def calibrate_scan_image(
 
     ``prep_cache`` keeps the per-frame and per-image preparation for later runs on subsets
     of the same frames (the frame jackknife's); the results are the same bits without it.
+    A run without one keeps its own, so that its coarse-to-fine levels and its two
+    reflectivities share each image's local contrast and edge magnitude.
     """
     if not isinstance(obs, ScanImageObservations):
         raise InputFormatError(
             f"{method}: expects scan-image observations, got {type(obs).__name__}"
         )
+    if prep_cache is None:
+        prep_cache = PrepCache()
     t0 = time.perf_counter()
     obs = selected_frames(obs, config)
     option_int(config, "bins", 2, 256)
