@@ -30,6 +30,12 @@ it still carries the other jobs' pull on the shared caches and memory. The histo
 alone (``HistogramCost.histograms``: transform, project, sample, vote) is timed too, to show
 what the smoothing, the entropies and the call itself add.
 
+The edge cost (the global stage's edge starts: image gradient at range discontinuities,
+``EdgeCost`` built by ``make_cost("edge", ...)`` at the same level) is timed on the same pairs,
+over the points it scores (those with an edge weight), for one and 13 candidates, against
+its numpy version (``EdgeCost(use_numba=False)``, one pair and candidate at a time; the
+same sums to rounding, checked here).
+
 Quantisation: the kernel samples uint16 fixed-point images (2**-10 grey bin) with bilinear
 weights rounded to 2**-8 pixel. At 10^5 points, along a sweep of each axis (+-5 cm,
 +-0.5 deg, 21 steps) the benchmark sets the statistic of these histograms beside that of a
@@ -60,6 +66,7 @@ from threadpoolctl import threadpool_limits
 from _shared_data import DATA
 from camlidar.costs.reference import joint_histogram_float
 from camlidar.costs.scan_image_cost import (
+    EdgeCost,
     HistogramCost,
     PreparedPairs,
     local_contrast,
@@ -276,7 +283,15 @@ def main() -> int:
             t_p, c_p = _timed(lambda c=plain, T=T1: c(T), few)
             t_13, c_13 = _timed(lambda c=fused, T=T13: c(T), 1.0)
             _, c_h = _timed(lambda c=fused, T=T1: c.histograms(T), 1.0)
+            edge = make_cost("edge", pairs, cfg, blur)
+            assert isinstance(edge, EdgeCost) and edge.use_numba
+            edge_np = EdgeCost(pairs, blur_px=edge.blur_px, use_numba=False)
+            _, c_e = _timed(lambda c=edge, T=T1: c(T), 1.0)
+            _, c_e13 = _timed(lambda c=edge, T=T13: c(T), 1.0)
+            _, c_enp = _timed(lambda c=edge_np, T=T1: c(T), few)
             load1 = _load()
+            d_edge = float(np.max(np.abs(edge(T13) - edge_np(T13))))
+            assert d_edge < 1e-6, d_edge
             # The fixed-point mirror: same histograms bit for bit, same statistic to
             # rounding. The plain float version: the same statistic to the quantisation.
             Tc = T13 if n < 10**7 else T13[:2]
@@ -309,6 +324,11 @@ def main() -> int:
                     "cpu_speedup_vs_fixed_numpy": c_x / c_f,
                     "cpu_13_candidates_Mpt_cand_s": 13 * npts / c_13 / 1e6,
                     "cpu_histogram_only_Mpts_s": npts / c_h / 1e6,
+                    "edge_points": edge.n_points,
+                    "cpu_edge_Mpts_s": edge.n_points / c_e / 1e6,
+                    "cpu_edge_13_candidates_Mpt_cand_s": 13 * edge.n_points / c_e13 / 1e6,
+                    "cpu_edge_numpy_Mpts_s": edge.n_points / c_enp / 1e6,
+                    "edge_numpy_vs_fused_max_abs_diff": d_edge,
                     "mi_at_nominal": float(s_fused[0]),
                     "float_numpy_vs_fused_max_abs_diff": d_plain,
                 }
@@ -359,6 +379,19 @@ def main() -> int:
             f"{r['cpu_13_candidates_Mpt_cand_s']:>16.1f} "
             f"{r['cpu_histogram_only_Mpts_s']:>21.1f} "
             f"{r['float_numpy_vs_fused_max_abs_diff']:>17.2e}"
+        )
+    print("edge cost (points with an edge weight), per CPU-second:")
+    print(
+        f"{'points':>11} {'edge points':>12} {'fused Mpt/s':>12} {'13-cand Mpt*c/s':>16} "
+        f"{'numpy Mpt/s':>12} {'x numpy':>8} {'|fused-numpy|':>14}"
+    )
+    for r in rows:
+        print(
+            f"{r['points']:>11,} {r['edge_points']:>12,} {r['cpu_edge_Mpts_s']:>12.1f} "
+            f"{r['cpu_edge_13_candidates_Mpt_cand_s']:>16.1f} "
+            f"{r['cpu_edge_numpy_Mpts_s']:>12.1f} "
+            f"{r['cpu_edge_Mpts_s'] / r['cpu_edge_numpy_Mpts_s']:>7.1f}x "
+            f"{r['edge_numpy_vs_fused_max_abs_diff']:>14.2e}"
         )
     print(
         f"quantisation ({rows[0]['points']:,} points, mi): the kernel's fixed-point histogram "

@@ -963,6 +963,7 @@ class EdgeCost:
     ) -> None:
         self.pairs = pairs
         self.use_numba = use_numba
+        self.blur_px = blur_px
         w = pairs.weight if mask is None else np.where(mask, pairs.weight, np.float32(0))
         idx = np.flatnonzero(w > 0)
         if idx.size < 50:
