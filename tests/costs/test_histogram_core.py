@@ -140,6 +140,35 @@ def test_kernel_matches_numpy_reference() -> None:
     assert np.array_equal(np.delete(with_bad, 2, axis=0), out)
 
 
+
+@pytest.mark.parametrize("avx512", [True, False])
+def test_float_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # The edge kernel's 16-lane gathers: a hardware gather where the CPU has AVX-512, else
+    # 16 scalar reads (forced here by compiling as if the CPU had none); the same pixels.
+    import numba
+
+    if avx512:
+        probe = numba.njit(lambda: pk._vector_gathers())
+        if not probe():
+            pytest.skip("this CPU has no AVX-512: only the scalar reads can run")
+    else:
+        monkeypatch.setattr(pk, "_target_has_avx512", lambda context: False)
+
+    @numba.njit(cache=False)
+    def gather(im, Q, d, out):  # type: ignore[no-untyped-def]
+        for r in range(0, Q.shape[0], 16):
+            pk._gather_floats(im, Q, r, d, out)
+
+    rng = np.random.default_rng(5)
+    im = rng.uniform(0, 1, 500).astype(np.float32)
+    Q = rng.integers(0, 490, 64).astype(np.int32)
+    for d in (0, 1, 9):
+        out = np.full(64, -1.0, dtype=np.float32)
+        gather(im, Q, d, out)
+        assert np.array_equal(out, im[Q + d])
+    llvm = next(iter(gather.inspect_llvm().values()))
+    assert ("llvm.x86.avx512.gather" in llvm) == avx512
+
 def test_statistics_hand_values() -> None:
     diag = np.array([[1.0, 0.0], [0.0, 1.0]])
     flat = np.ones((2, 2))

@@ -278,6 +278,58 @@ _gather_pixel_pairs = cast("Callable[[Any, Any, Any, Any, Any], None]",
                            _gather_pixel_pairs_intrinsic)
 
 
+@intrinsic
+def _gather_floats_intrinsic(typingctx: Any, im: Any, Q: Any, r: Any, d: Any,
+                             out: Any) -> Any:
+    """For the 16 points r..r+15 of a chunk: ``out[r + i] = im[Q[r + i] + d]``.
+
+    ``im`` float32 pixels, ``Q`` int32 pixel indices; every ``Q + d`` must lie in ``im``.
+    With AVX-512 one 16-lane dword gather, else 16 scalar reads; the same values.
+    """
+    sig = types.void(im, Q, r, d, out)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i32 = ir.IntType(32)
+        v16 = ir.VectorType(i32, 16)
+        i8p = ir.IntType(8).as_pointer()
+        imty, qty, _, _, oty = signature.args
+        ima = context.make_array(imty)(context, builder, args[0])
+        qa = context.make_array(qty)(context, builder, args[1])
+        oa = context.make_array(oty)(context, builder, args[4])
+        qp = cgutils.get_item_pointer(context, builder, qty, qa, [args[2]], wraparound=False,
+                                      boundscheck=False)
+        op = cgutils.get_item_pointer(context, builder, oty, oa, [args[2]], wraparound=False,
+                                      boundscheck=False)
+        d32 = builder.trunc(args[3], i32)
+        base = builder.bitcast(ima.data, i8p)
+        if _target_has_avx512(context):
+            qv = builder.load(builder.bitcast(qp, v16.as_pointer()), align=4)
+            dv = builder.insert_element(ir.Constant(v16, ir.Undefined), d32, ir.Constant(i32, 0))
+            dv = builder.shuffle_vector(dv, ir.Constant(v16, ir.Undefined),
+                                        ir.Constant(v16, [0] * 16))
+            fnty = ir.FunctionType(v16, [v16, i8p, v16, ir.IntType(16), i32])
+            fn = cgutils.get_or_insert_function(builder.module, fnty,
+                                                "llvm.x86.avx512.gather.dpi.512")
+            got = builder.call(fn, [ir.Constant(v16, [0] * 16), base, builder.add(qv, dv),
+                                    ir.Constant(ir.IntType(16), -1), ir.Constant(i32, 4)])
+            builder.store(got, builder.bitcast(op, v16.as_pointer()), align=4)
+        else:
+            four = ir.Constant(i32, 4)
+            for i in range(16):
+                q = builder.load(builder.gep(qp, [ir.Constant(i32, i)]))
+                off = builder.sext(builder.mul(builder.add(q, d32), four), ir.IntType(64))
+                val = builder.load(builder.bitcast(builder.gep(base, [off]), i32.as_pointer()))
+                builder.store(val, builder.bitcast(builder.gep(op, [ir.Constant(i32, i)]),
+                                                   i32.as_pointer()))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# As seen from compiled code: _gather_floats(im, Q, r, d, out).
+_gather_floats = cast("Callable[[Any, Any, Any, Any, Any], None]", _gather_floats_intrinsic)
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, fastmath=_FM, inline="always")
 def _project_chunk(
     X: NDArray[np.float32],
@@ -927,19 +979,21 @@ def _bilinear(img: NDArray[np.float32], off: int, W: int, u: np.float32,
 def _edge_project_chunk(X: NDArray[np.float32], Y: NDArray[np.float32],
                         Z: NDArray[np.float32], w: NDArray[np.float32],
                         Tk: NDArray[np.float32], fx: np.float32, fy: np.float32,
-                        cx: np.float32, cy: np.float32, umax: np.float32, vmax: np.float32,
-                        U: NDArray[np.float32], V: NDArray[np.float32],
-                        OK: NDArray[np.bool_]) -> None:
+                        cx: np.float32, cy: np.float32, W: int, umax: np.float32,
+                        vmax: np.float32, Q: NDArray[np.int32], A: NDArray[np.float32],
+                        B: NDArray[np.float32], OK: NDArray[np.bool_]) -> None:
     """Stage 1 of :func:`edge_kernel` for a chunk's points (slices, so the loop index
-    starts at 0): each point's pixel (``U``, ``V``) and whether it counts (``OK``:
-    weighted, in front of the camera, inside the image). Branch-free over coordinate rows,
-    so that it vectorises; for the points that count, the same arithmetic as one point at
-    a time (no fast-math: a NaN candidate counts nowhere)."""
+    starts at 0): each point's top-left bilinear pixel ``Q`` and weights ``A``, ``B`` (as
+    :func:`_bilinear` computes them), and whether it counts (``OK``: weighted, in front of
+    the camera, inside the image; else pixel 0). Branch-free over coordinate rows, so that
+    it vectorises; for the points that count, the same arithmetic as one point at a time
+    (no fast-math: a NaN candidate counts nowhere)."""
     r00, r01, r02, t0 = Tk[0, 0], Tk[0, 1], Tk[0, 2], Tk[0, 3]
     r10, r11, r12, t1 = Tk[1, 0], Tk[1, 1], Tk[1, 2], Tk[1, 3]
     r20, r21, r22, t2 = Tk[2, 0], Tk[2, 1], Tk[2, 2], Tk[2, 3]
     zero = np.float32(0.0)
     one = np.float32(1.0)
+    w32 = np.int32(W)
     for r in range(X.shape[0]):
         px = X[r]
         py = Y[r]
@@ -951,9 +1005,45 @@ def _edge_project_chunk(X: NDArray[np.float32], Y: NDArray[np.float32],
         u = fx * (x * iz) + cx
         v = fy * (y * iz) + cy
         ok = (w[r] != zero) & (z > ZMIN) & (u >= zero) & (u < umax) & (v >= zero) & (v < vmax)
-        U[r] = u if ok else zero
-        V[r] = v if ok else zero
+        uo = u if ok else zero  # in [0, W - 1): a safe conversion, pixel 0 when not ok
+        vo = v if ok else zero
+        u0 = np.int32(uo)
+        v0 = np.int32(vo)
+        A[r] = uo - np.float32(u0)
+        B[r] = vo - np.float32(v0)
+        Q[r] = v0 * w32 + u0
         OK[r] = ok
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _edge_sample_chunk(im: NDArray[np.float32], W: int, n: int, w: NDArray[np.float32],
+                       Q: NDArray[np.int32], A: NDArray[np.float32], B: NDArray[np.float32],
+                       OK: NDArray[np.bool_], P: NDArray[np.float32],
+                       G: NDArray[np.float32], Wt: NDArray[np.float32]) -> None:
+    """Stage 2: the four bilinear neighbours of 16 points at a time (vector gathers into
+    the rows of ``P``), then each point's weighted sample ``G`` and weight ``Wt``
+    (vectorised; 0 where the point does not count), as :func:`_bilinear` computes them."""
+    _wide_vectors()
+    n16 = (n + 15) & ~15
+    for r in range(n, n16):
+        Q[r] = 0  # the last block's spare lanes read pixels 0, 1, W and W + 1
+    P00 = P[0]
+    P01 = P[1]
+    P10 = P[2]
+    P11 = P[3]
+    for r in range(0, n16, 16):
+        _gather_floats(im, Q, r, 0, P00)
+        _gather_floats(im, Q, r, 1, P01)
+        _gather_floats(im, Q, r, W, P10)
+        _gather_floats(im, Q, r, W + 1, P11)
+    zero = np.float32(0.0)
+    for r in range(n):
+        a = A[r]
+        g0 = P00[r] + a * (P01[r] - P00[r])
+        g1 = P10[r] + a * (P11[r] - P10[r])
+        g = w[r] * (g0 + B[r] * (g1 - g0))
+        G[r] = g if OK[r] else zero
+        Wt[r] = w[r] if OK[r] else zero
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -978,9 +1068,13 @@ def edge_kernel(
     """
     M = T.shape[0]
     n_pairs = starts.shape[0] - 1
-    U = np.empty(_CHUNK, dtype=np.float32)
-    V = np.empty(_CHUNK, dtype=np.float32)
+    Q = np.zeros(_CHUNK + 16, dtype=np.int32)
+    A = np.empty(_CHUNK, dtype=np.float32)
+    B = np.empty(_CHUNK, dtype=np.float32)
     OK = np.empty(_CHUNK, dtype=np.bool_)
+    Pix = np.empty((4, _CHUNK + 16), dtype=np.float32)
+    G = np.empty(_CHUNK, dtype=np.float32)
+    Wt = np.empty(_CHUNK, dtype=np.float32)
     X = P3[0]
     Y = P3[1]
     Z = P3[2]
@@ -993,18 +1087,18 @@ def edge_kernel(
         H = img_wh[k, 1]
         umax = np.float32(W - 1)
         vmax = np.float32(H - 1)
-        off = img_off[k]
+        im = img[img_off[k] : img_off[k] + W * H]
         for c0 in range(starts[k], starts[k + 1], _CHUNK):
             c1 = min(c0 + _CHUNK, starts[k + 1])
+            n = c1 - c0
             for m in range(M):
                 _edge_project_chunk(X[c0:c1], Y[c0:c1], Z[c0:c1], w[c0:c1], T[m, k],
-                                    fx, fy, cx, cy, umax, vmax, U, V, OK)
+                                    fx, fy, cx, cy, W, umax, vmax, Q, A, B, OK)
+                _edge_sample_chunk(im, W, n, w[c0:c1], Q, A, B, OK, Pix, G, Wt)
                 s = out[m, 0]
                 t = out[m, 1]
-                for r in range(c1 - c0):
-                    if OK[r]:
-                        wi = w[c0 + r]
-                        s += wi * _bilinear(img, off, W, U[r], V[r])
-                        t += wi
+                for r in range(n):  # in order, one at a time: the same float64 sums
+                    s += G[r]
+                    t += Wt[r]
                 out[m, 0] = s
                 out[m, 1] = t
