@@ -720,6 +720,12 @@ _SCAN_ONE = {fbc: _scan_one_version(fbc) for fbc in (26, 25, 24, 0)}
 _SCAN_MANY = {fbc: _scan_many_version(fbc) for fbc in (26, 25, 24, 0)}
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _not_this_width(fb: int) -> None:
+    """Never reached: the dispatcher gives each version only its own fraction width."""
+    raise ValueError("scan kernel version called for another fraction width")
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
 def _scan_body(
     P3: NDArray[np.float32],
@@ -784,8 +790,9 @@ def _scan_body(
                 ahead = _AHEAD if m == 0 else 0
                 # fb == fbc always (the dispatcher picks the version by fb); the test in
                 # the loop is kept because this layout measured fastest (without it the
-                # one-candidate pass was 4-9 % slower), and the general loop after it is
-                # compiled once for every version.
+                # one-candidate pass was 4-9 % slower). Its other arm raises, never
+                # reached: with the general loop there instead (the same speed, -1 to +1 %
+                # alternating) every version compiled that loop too, 1.7 s on first use.
                 if gathered:
                     if fbc == 26 and fb == 26:
                         _gathered_fb26(im, W, n, buf, P1, soft, ahead, acc[m])
@@ -793,16 +800,20 @@ def _scan_body(
                         _gathered_fb25(im, W, n, buf, P1, soft, ahead, acc[m])
                     elif fbc == 24 and fb == 24:
                         _gathered_fb24(im, W, n, buf, P1, soft, ahead, acc[m])
-                    else:
+                    elif fbc == 0:
                         _gathered_any(im, W, n, buf, P1, soft, ahead, fb, acc[m])
+                    else:
+                        _not_this_width(fb)
                 elif fbc == 26 and fb == 26:
                     _vote_chunk_fb26(im, W, n, buf, soft, ahead, acc[m])
                 elif fbc == 25 and fb == 25:
                     _vote_chunk_fb25(im, W, n, buf, soft, ahead, acc[m])
                 elif fbc == 24 and fb == 24:
                     _vote_chunk_fb24(im, W, n, buf, soft, ahead, acc[m])
-                else:
+                elif fbc == 0:
                     _vote_chunk_any(im, W, n, buf, soft, ahead, fb, acc[m])
+                else:
+                    _not_this_width(fb)
     for m in range(M):
         _flush(acc[m], ny, fb, hist[m])
 
