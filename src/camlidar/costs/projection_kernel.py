@@ -791,7 +791,7 @@ def _scan_body(
                 # fb == fbc always (the dispatcher picks the version by fb); the test in
                 # the loop is kept because this layout measured fastest (without it the
                 # one-candidate pass was 4-9 % slower). Its other arm raises, never
-                # reached: with the general loop there instead (the same speed, -1 to +1 %
+                # reached: with the general loop there instead (the same speed, -1 to +3 %
                 # alternating) every version compiled that loop too, 1.7 s on first use.
                 if gathered:
                     if fbc == 26 and fb == 26:
