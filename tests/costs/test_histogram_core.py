@@ -142,32 +142,45 @@ def test_kernel_matches_numpy_reference() -> None:
 
 
 @pytest.mark.parametrize("avx512", [True, False])
-def test_float_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    # The edge kernel's 16-lane gathers: a hardware gather where the CPU has AVX-512, else
-    # 16 scalar reads (forced here by compiling as if the CPU had none); the same pixels.
+def test_vector_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # The kernels' 16-lane gathers: hardware gathers where the CPU has AVX-512, else 16
+    # scalar reads (forced here by compiling as if the CPU had none); the same pixels.
     import numba
 
     if avx512:
-        probe = numba.njit(lambda: pk._vector_gathers())
-        if not probe():
+        if not numba.njit(lambda: pk._vector_gathers())():
             pytest.skip("this CPU has no AVX-512: only the scalar reads can run")
     else:
         monkeypatch.setattr(pk, "_target_has_avx512", lambda context: False)
 
     @numba.njit(cache=False)
-    def gather(im, Q, d, out):  # type: ignore[no-untyped-def]
+    def floats(im, Q, d, out):  # type: ignore[no-untyped-def]
         for r in range(0, Q.shape[0], 16):
             pk._gather_floats(im, Q, r, d, out)
+
+    @numba.njit(cache=False)
+    def pairs(im, Q, W, below):  # type: ignore[no-untyped-def]
+        for r in range(0, Q.shape[0], 16):
+            pk._gather_pixel_pairs(im, Q, r, W, below)
 
     rng = np.random.default_rng(5)
     im = rng.uniform(0, 1, 500).astype(np.float32)
     Q = rng.integers(0, 490, 64).astype(np.int32)
     for d in (0, 1, 9):
         out = np.full(64, -1.0, dtype=np.float32)
-        gather(im, Q, d, out)
+        floats(im, Q, d, out)
         assert np.array_equal(out, im[Q + d])
-    llvm = next(iter(gather.inspect_llvm().values()))
-    assert ("llvm.x86.avx512.gather" in llvm) == avx512
+    # uint16 pixel pairs: the 32 bits at pixel q are pixels q (low half) and q + 1
+    im16 = rng.integers(0, 1 << 16, 500).astype(np.uint16)
+    top = Q.copy()
+    below = np.zeros(64, dtype=np.uint32)
+    pairs(im16, top, 9, below)
+    pair = im16[:-1].astype(np.uint32) | (im16[1:].astype(np.uint32) << 16)
+    assert np.array_equal(top.view(np.uint32), pair[Q])
+    assert np.array_equal(below, pair[Q + 9])
+    for f in (floats, pairs):
+        llvm = next(iter(f.inspect_llvm().values()))
+        assert ("llvm.x86.avx512.gather" in llvm) == avx512
 
 def test_statistics_hand_values() -> None:
     diag = np.array([[1.0, 0.0], [0.0, 1.0]])

@@ -215,6 +215,62 @@ def _vector_gathers_intrinsic(typingctx: Any) -> Any:
 _vector_gathers = cast("Callable[[], bool]", _vector_gathers_intrinsic)
 
 
+def _gather16(context: Any, builder: Any, base: Any, idx: Any,
+              reads: tuple[tuple[Any, Any], ...], scale: int) -> None:
+    """Emit, for each ``(add, dst)`` of ``reads``, ``dst[i] = the 32 bits at base + (idx[i] +
+    add) * scale bytes``, i = 0..15 (``add`` an i32 value or None).
+
+    ``base`` an i8 pointer, ``idx`` and each ``dst`` pointers to 16 int32 / 32-bit lanes; the
+    indices are read once, before any store, so a ``dst`` may be ``idx``. With AVX-512 one
+    16-lane dword gather a read; else 16 scalar reads, at the alignment ``scale`` gives (2:
+    unaligned pairs of uint16 pixels). The same values either way.
+    """
+    i32 = ir.IntType(32)
+    v16 = ir.VectorType(i32, 16)
+    if _target_has_avx512(context):
+        qv = builder.load(builder.bitcast(idx, v16.as_pointer()), align=4)
+        fnty = ir.FunctionType(v16, [v16, ir.IntType(8).as_pointer(), v16, ir.IntType(16), i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty,
+                                            "llvm.x86.avx512.gather.dpi.512")
+        got = []
+        for add, _ in reads:
+            iv = qv
+            if add is not None:
+                av = builder.insert_element(ir.Constant(v16, ir.Undefined), add,
+                                            ir.Constant(i32, 0))
+                av = builder.shuffle_vector(av, ir.Constant(v16, ir.Undefined),
+                                            ir.Constant(v16, [0] * 16))
+                iv = builder.add(qv, av)
+            got.append(builder.call(fn, [ir.Constant(v16, [0] * 16), base, iv,
+                                         ir.Constant(ir.IntType(16), -1),
+                                         ir.Constant(i32, scale)]))
+        for g, (_, dst) in zip(got, reads, strict=True):
+            builder.store(g, builder.bitcast(dst, v16.as_pointer()), align=4)
+        return
+    for i in range(16):
+        lane = ir.Constant(i32, i)
+        q = builder.load(builder.gep(idx, [lane]))
+        for add, dst in reads:
+            qa = q if add is None else builder.add(q, add)
+            off = builder.sext(builder.mul(qa, ir.Constant(i32, scale)), ir.IntType(64))
+            val = builder.load(builder.bitcast(builder.gep(base, [off]), i32.as_pointer()),
+                               align=scale)
+            builder.store(val, builder.bitcast(builder.gep(dst, [lane]), i32.as_pointer()))
+
+
+def _lane_pointer(context: Any, builder: Any, aryty: Any, ary: Any, r: Any) -> Any:
+    """Pointer to element ``r`` of a 1-D array argument of an intrinsic."""
+    arr = context.make_array(aryty)(context, builder, ary)
+    return cgutils.get_item_pointer(context, builder, aryty, arr, [r], wraparound=False,
+                                    boundscheck=False)
+
+
+def _data_pointer(context: Any, builder: Any, aryty: Any, ary: Any) -> Any:
+    """An array argument's data as an i8 pointer."""
+    arr = context.make_array(aryty)(context, builder, ary)
+    return builder.bitcast(arr.data, ir.IntType(8).as_pointer())
+
+
 @intrinsic
 def _gather_pixel_pairs_intrinsic(typingctx: Any, im: Any, buf: Any, r: Any, W: Any,
                                   P1: Any) -> Any:
@@ -229,45 +285,12 @@ def _gather_pixel_pairs_intrinsic(typingctx: Any, im: Any, buf: Any, r: Any, W: 
     sig = types.void(im, buf, r, W, P1)
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        i32 = ir.IntType(32)
-        v16 = ir.VectorType(i32, 16)
-        i8p = ir.IntType(8).as_pointer()
         imty, bty, _, _, pty = signature.args
-        ima = context.make_array(imty)(context, builder, args[0])
-        ba = context.make_array(bty)(context, builder, args[1])
-        pa = context.make_array(pty)(context, builder, args[4])
-        qp = cgutils.get_item_pointer(context, builder, bty, ba, [args[2]], wraparound=False,
-                                      boundscheck=False)
-        pp = cgutils.get_item_pointer(context, builder, pty, pa, [args[2]], wraparound=False,
-                                      boundscheck=False)
-        w32 = builder.trunc(args[3], i32)
-        base = builder.bitcast(ima.data, i8p)
-        if _target_has_avx512(context):
-            qv = builder.load(builder.bitcast(qp, v16.as_pointer()), align=4)
-            wv = builder.insert_element(ir.Constant(v16, ir.Undefined), w32, ir.Constant(i32, 0))
-            wv = builder.shuffle_vector(wv, ir.Constant(v16, ir.Undefined),
-                                        ir.Constant(v16, [0] * 16))
-            fnty = ir.FunctionType(v16, [v16, i8p, v16, ir.IntType(16), i32])
-            fn = cgutils.get_or_insert_function(builder.module, fnty,
-                                                "llvm.x86.avx512.gather.dpi.512")
-            zero = ir.Constant(v16, [0] * 16)
-            every = ir.Constant(ir.IntType(16), -1)
-            scale = ir.Constant(i32, 2)  # bytes per index step: uint16 pixels
-            top = builder.call(fn, [zero, base, qv, every, scale])
-            below = builder.call(fn, [zero, base, builder.add(qv, wv), every, scale])
-            builder.store(top, builder.bitcast(qp, v16.as_pointer()), align=4)
-            builder.store(below, builder.bitcast(pp, v16.as_pointer()), align=4)
-        else:
-            two = ir.Constant(i32, 2)
-            for i in range(16):
-                qi_p = builder.gep(qp, [ir.Constant(i32, i)])
-                pi_p = builder.gep(pp, [ir.Constant(i32, i)])
-                q = builder.load(qi_p)
-                for pix, dst in ((q, qi_p), (builder.add(q, w32), pi_p)):
-                    off = builder.sext(builder.mul(pix, two), ir.IntType(64))
-                    src = builder.bitcast(builder.gep(base, [off]), i32.as_pointer())
-                    val = builder.load(src, align=2)
-                    builder.store(val, builder.bitcast(dst, i32.as_pointer()))
+        base = _data_pointer(context, builder, imty, args[0])
+        qp = _lane_pointer(context, builder, bty, args[1], args[2])
+        pp = _lane_pointer(context, builder, pty, args[4], args[2])
+        w32 = builder.trunc(args[3], ir.IntType(32))
+        _gather16(context, builder, base, qp, ((None, qp), (w32, pp)), 2)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -289,38 +312,11 @@ def _gather_floats_intrinsic(typingctx: Any, im: Any, Q: Any, r: Any, d: Any,
     sig = types.void(im, Q, r, d, out)
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        i32 = ir.IntType(32)
-        v16 = ir.VectorType(i32, 16)
-        i8p = ir.IntType(8).as_pointer()
         imty, qty, _, _, oty = signature.args
-        ima = context.make_array(imty)(context, builder, args[0])
-        qa = context.make_array(qty)(context, builder, args[1])
-        oa = context.make_array(oty)(context, builder, args[4])
-        qp = cgutils.get_item_pointer(context, builder, qty, qa, [args[2]], wraparound=False,
-                                      boundscheck=False)
-        op = cgutils.get_item_pointer(context, builder, oty, oa, [args[2]], wraparound=False,
-                                      boundscheck=False)
-        d32 = builder.trunc(args[3], i32)
-        base = builder.bitcast(ima.data, i8p)
-        if _target_has_avx512(context):
-            qv = builder.load(builder.bitcast(qp, v16.as_pointer()), align=4)
-            dv = builder.insert_element(ir.Constant(v16, ir.Undefined), d32, ir.Constant(i32, 0))
-            dv = builder.shuffle_vector(dv, ir.Constant(v16, ir.Undefined),
-                                        ir.Constant(v16, [0] * 16))
-            fnty = ir.FunctionType(v16, [v16, i8p, v16, ir.IntType(16), i32])
-            fn = cgutils.get_or_insert_function(builder.module, fnty,
-                                                "llvm.x86.avx512.gather.dpi.512")
-            got = builder.call(fn, [ir.Constant(v16, [0] * 16), base, builder.add(qv, dv),
-                                    ir.Constant(ir.IntType(16), -1), ir.Constant(i32, 4)])
-            builder.store(got, builder.bitcast(op, v16.as_pointer()), align=4)
-        else:
-            four = ir.Constant(i32, 4)
-            for i in range(16):
-                q = builder.load(builder.gep(qp, [ir.Constant(i32, i)]))
-                off = builder.sext(builder.mul(builder.add(q, d32), four), ir.IntType(64))
-                val = builder.load(builder.bitcast(builder.gep(base, [off]), i32.as_pointer()))
-                builder.store(val, builder.bitcast(builder.gep(op, [ir.Constant(i32, i)]),
-                                                   i32.as_pointer()))
+        base = _data_pointer(context, builder, imty, args[0])
+        qp = _lane_pointer(context, builder, qty, args[1], args[2])
+        op = _lane_pointer(context, builder, oty, args[4], args[2])
+        _gather16(context, builder, base, qp, ((builder.trunc(args[3], ir.IntType(32)), op),), 4)
         return context.get_dummy_value()
 
     return sig, codegen
