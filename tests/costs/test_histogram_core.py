@@ -23,7 +23,7 @@ from camlidar.costs.statistics import (
 )
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image, PointCloud
-from camlidar.errors import InsufficientDataError
+from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 
@@ -285,6 +285,14 @@ def test_bad_inputs_raise() -> None:
     )
     with pytest.raises(InsufficientDataError, match="discontinuities"):
         EdgeCost(prepare_pairs(obs2, T))
+    # The kernels sample 2 x 2 neighbourhoods: a one-row image is refused, not read past.
+    row = Image(np.full((1, 80), 128, dtype=np.uint8), frame="cam0")
+    obs3 = ScanImageObservations(
+        (PinholeCamera.from_fov(80, 1, 70.0, "cam0"),), obs.T_cam_rig,
+        (ScanImageFrame(obs.frames[0].cloud, (row,), "0"),),
+    )
+    with pytest.raises(InputFormatError, match="at least 2 x 2 pixels"):
+        prepare_pairs(obs3, T)
 
 
 def test_range_edge_weights() -> None:

@@ -968,20 +968,6 @@ def statistic_kernel(
     _score_kernel(buf, logs, nx, code, out)
 
 
-@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
-def _bilinear(img: NDArray[np.float32], off: int, W: int, u: np.float32,
-              v: np.float32) -> np.float32:
-    """Bilinear sample of the flat (H, W) image at ``off`` at (u, v), inside the image."""
-    u0 = np.int64(u)
-    v0 = np.int64(v)
-    a = u - np.float32(u0)
-    b = v - np.float32(v0)
-    q = off + v0 * W + u0
-    g0 = img[q] + a * (img[q + 1] - img[q])
-    g1 = img[q + W] + a * (img[q + W + 1] - img[q + W])
-    return g0 + b * (g1 - g0)
-
-
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy", inline="always")
 def _edge_project_chunk(X: NDArray[np.float32], Y: NDArray[np.float32],
                         Z: NDArray[np.float32], w: NDArray[np.float32],
@@ -990,11 +976,12 @@ def _edge_project_chunk(X: NDArray[np.float32], Y: NDArray[np.float32],
                         vmax: np.float32, Q: NDArray[np.int32], A: NDArray[np.float32],
                         B: NDArray[np.float32], OK: NDArray[np.bool_]) -> None:
     """Stage 1 of :func:`edge_kernel` for a chunk's points (slices, so the loop index
-    starts at 0): each point's top-left bilinear pixel ``Q`` and weights ``A``, ``B`` (as
-    :func:`_bilinear` computes them), and whether it counts (``OK``: weighted, in front of
-    the camera, inside the image; else pixel 0). Branch-free over coordinate rows, so that
-    it vectorises; for the points that count, the same arithmetic as one point at a time
-    (no fast-math: a NaN candidate counts nowhere)."""
+    starts at 0): each point's top-left bilinear pixel ``Q`` = v0 W + u0 and weights
+    ``A`` = u - u0, ``B`` = v - v0 (u0, v0 the truncated pixel), and whether it counts
+    (``OK``: weighted, in front of the camera, inside the image; else pixel 0).
+    Branch-free over coordinate rows, so that it vectorises; for the points that count,
+    the same arithmetic as one point at a time (no fast-math: a NaN candidate counts
+    nowhere)."""
     r00, r01, r02, t0 = Tk[0, 0], Tk[0, 1], Tk[0, 2], Tk[0, 3]
     r10, r11, r12, t1 = Tk[1, 0], Tk[1, 1], Tk[1, 2], Tk[1, 3]
     r20, r21, r22, t2 = Tk[2, 0], Tk[2, 1], Tk[2, 2], Tk[2, 3]
@@ -1029,7 +1016,8 @@ def _edge_sample_chunk(im: NDArray[np.float32], W: int, n: int, w: NDArray[np.fl
                        G: NDArray[np.float32], Wt: NDArray[np.float32]) -> None:
     """Stage 2: the four bilinear neighbours of 16 points at a time (vector gathers into
     the rows of ``P``), then each point's weighted sample ``G`` and weight ``Wt``
-    (vectorised; 0 where the point does not count), as :func:`_bilinear` computes them."""
+    (vectorised; 0 where the point does not count): ``w (g0 + B (g1 - g0))`` with ``g0 =
+    p00 + A (p01 - p00)`` and ``g1`` the same on the row below."""
     _wide_vectors()
     n16 = (n + 15) & ~15
     for r in range(n, n16):
@@ -1067,11 +1055,12 @@ def edge_kernel(
 ) -> None:
     """Accumulate the edge-alignment sums of every candidate into ``out``.
 
-    Two stages a chunk of points and candidate, as in the histogram kernel: the projection
-    vectorised (:func:`_edge_project_chunk`), then a scalar loop that samples the image
-    and adds. Each candidate's sums still add its points in the order pairs, then points
-    (one point at a time, a float64 sum), so they are the same bits as one loop over the
-    points would give.
+    In stages a chunk of points and candidate, as in the histogram kernel: the projection
+    (:func:`_edge_project_chunk`) and the samples (:func:`_edge_sample_chunk`, through
+    vector gathers) vectorised, then the sums. Each candidate's sums add its points in the
+    order pairs, then points (one point at a time, a float64 sum), so they are the same
+    bits as one loop over the points with that float32 sample gives. Images of at least
+    2 x 2 pixels.
     """
     M = T.shape[0]
     n_pairs = starts.shape[0] - 1

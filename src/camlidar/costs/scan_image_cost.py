@@ -241,6 +241,13 @@ def _pinhole_image(cam: object, grey: F32) -> tuple[F32, F64]:
     pinhole image with no empty border, at the cost of the fisheye's outer ring, where the
     equidistant periphery could not be held by one pinhole anyway.
     """
+    if grey.ndim != 2 or grey.shape[0] < 2 or grey.shape[1] < 2:
+        # the kernels sample 2 x 2 pixel neighbourhoods, and read pixel 0's for a point
+        # that does not vote
+        raise InputFormatError(
+            f"camera {getattr(cam, 'frame', '?')}: image of shape {tuple(grey.shape)}: the "
+            "targetless costs need a grey image of at least 2 x 2 pixels"
+        )
     if isinstance(cam, FisheyeCamera):
         K = np.asarray(cam.K, dtype=np.float64)
         D = np.asarray(cam.dist, dtype=np.float64).reshape(4, 1)
