@@ -35,7 +35,6 @@ def test_local_contrast_ignores_regions() -> None:
     assert np.all(local_contrast(np.full((20, 20), 0.4, np.float32), 3.0) == 0.0)
 
 
-
 def test_levels_share_the_blur_free_preparation_bit_for_bit() -> None:
     # The coarse-to-fine levels differ only in the blur: through a cache each image's
     # local contrast and edge magnitude are made once, and every level's image keeps its bits.
@@ -51,6 +50,7 @@ def test_levels_share_the_blur_free_preparation_bit_for_bit() -> None:
     # a level's blur never writes into the kept magnitude
     assert np.array_equal(_edge_image(grey, 0.0, cache), _edge_image(grey, 0.0))
     assert not np.array_equal(_edge_image(grey, 2.0), _edge_image(grey, 0.0))
+
 
 def test_block_inflation_independent_and_duplicated_votes() -> None:
     rng = np.random.default_rng(0)

@@ -140,7 +140,6 @@ def test_kernel_matches_numpy_reference() -> None:
     assert np.array_equal(np.delete(with_bad, 2, axis=0), out)
 
 
-
 @pytest.mark.parametrize("avx512", [True, False])
 def test_vector_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     # The kernels' 16-lane gathers: hardware gathers where the CPU has AVX-512, else 16
@@ -181,6 +180,7 @@ def test_vector_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> No
     for f in (floats, pairs):
         llvm = next(iter(f.inspect_llvm().values()))
         assert ("llvm.x86.avx512.gather" in llvm) == avx512
+
 
 def test_statistics_hand_values() -> None:
     diag = np.array([[1.0, 0.0], [0.0, 1.0]])
