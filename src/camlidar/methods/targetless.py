@@ -362,8 +362,11 @@ def _frame_jackknife(
     initial: CalibrationResult | None,
     method: str,
     T: F64,
+    cache: PrepCache,
 ) -> tuple[F64, dict[str, Any]]:
     """Frame jackknife of the estimate ``T`` (T_rig_lidar): covariance (6, 6) and diagnostics.
+
+    ``cache`` holds the full run's preparation of the frames, which every subset reuses.
 
     The frames are the data's independent units (the scene changes between them), while the
     CRLB treats pixels as independent and sees only the curvature of the peak it sits on. The
@@ -377,8 +380,8 @@ def _frame_jackknife(
     n = len(obs.frames)  # >= 2: checked by calibrate_scan_image before any work
     t0 = time.perf_counter()
     sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
-    # every subset's frames are the data's: their preparation is done once
-    cache = PrepCache()
+    # every subset's frames are the data's: their preparation, done by the full run, is
+    # done once
     T_inv = se3.inverse(T)
     xs = []
     offsets = []  # each subset's clock offset, ms (estimate_clock_offset)
@@ -1203,7 +1206,8 @@ def calibrate_scan_image(
             crlb_note = str(exc)
     jk: dict[str, Any] | None = None
     if frame_jackknife:
-        cov_jk, jk = _frame_jackknife(obs, statistic, config, initial, method, T)
+        cov_jk, jk = _frame_jackknife(obs, statistic, config, initial, method, T,
+                                     prep_cache)
         if cov is not None:
             # How many model sigmas the frames' spread spans along its worst direction:
             # the square root of the largest eigenvalue of cov^-1 cov_jk.
