@@ -53,6 +53,19 @@ def test_exp_log_round_trip(phi: np.ndarray, rho: np.ndarray) -> None:
     np.testing.assert_allclose(R, Rotation.from_rotvec(phi).as_matrix(), atol=1e-14)
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.lists(transforms(), min_size=1, max_size=6))
+def test_log_many_is_log_row_by_row(Ts: list[np.ndarray]) -> None:
+    # every angle regime in one stack: series, closed form and the near-pi branch together
+    near_pi = se3.make_transform(se3.so3_exp([0.0, 0.0, np.pi - 1e-9]), [1.0, -2.0, 0.5])
+    stack = np.stack([*Ts, np.eye(4), near_pi])
+    many = se3.se3_log_many(stack)
+    assert many.shape == (len(stack), 6)
+    for T, xi in zip(stack, many, strict=True):
+        np.testing.assert_allclose(xi, se3.se3_log(T), rtol=0,
+                                   atol=1e-12 * max(1.0, float(np.linalg.norm(T[:3, 3]))))
+
+
 def test_log_near_pi_keeps_axis() -> None:
     axis = np.array([1.0, 2.0, -0.5]) / np.linalg.norm([1.0, 2.0, -0.5])
     for eps in (1e-12, 1e-9, 1e-6, 1e-4):

@@ -46,6 +46,7 @@ __all__ = [
     "se3_left_jacobian",
     "se3_left_jacobian_inv",
     "se3_log",
+    "se3_log_many",
     "so3_exp",
     "so3_left_jacobian",
     "so3_left_jacobian_inv",
@@ -192,6 +193,48 @@ def se3_log(T: ArrayLike) -> Array:
     phi = so3_log(T[:3, :3])
     rho = so3_left_jacobian_inv(phi) @ T[:3, 3]
     return np.concatenate([rho, phi])
+
+
+def se3_log_many(T: ArrayLike) -> Array:
+    """Tangent vectors ``(rho, phi)`` of a stack of transforms. (M, 4, 4) -> (M, 6).
+
+    The same maps as :func:`se3_log` row by row, vectorised over the stack (agreeing with it
+    to rounding, not bit for bit): for checks over many candidates at once, where a Python
+    loop over :func:`se3_log` costs tens of microseconds a transform.
+    """
+    T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
+    R, t = T[:, :3, :3], T[:, :3, 3]
+    w = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0],
+                        R[:, 1, 0] - R[:, 0, 1]], axis=1)  # sin(theta) * axis
+    sin_theta = np.sqrt(np.einsum("ij,ij->i", w, w))
+    theta = np.arctan2(sin_theta, 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0))
+    t2 = theta * theta
+    small = theta < _SMALL_ANGLE
+    with np.errstate(divide="ignore", invalid="ignore"):
+        f = np.where(small, 1.0 + t2 / 6.0 + 7.0 * t2 * t2 / 360.0, theta / sin_theta)
+    phi = w * f[:, None]
+    near_pi = np.pi - theta < 1e-3
+    if np.any(near_pi):
+        # as so3_log: near pi only the symmetric part of R carries the axis
+        phi[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
+        t2 = np.einsum("ij,ij->i", phi, phi)
+        theta = np.sqrt(t2)
+        small = theta < _SMALL_ANGLE
+    half = 0.5 * theta
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(small, 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0,
+                     (1.0 - half / np.tan(half)) / t2)
+    # so3_left_jacobian_inv(phi) @ t = t - phi x t / 2 + c phi x (phi x t)
+    phi_t = _cross_rows(phi, t)
+    rho = t - 0.5 * phi_t + c[:, None] * _cross_rows(phi, phi_t)
+    return np.concatenate([rho, phi], axis=1)
+
+
+def _cross_rows(a: Array, b: Array) -> Array:
+    """Row-wise cross products of (M, 3) stacks (np.cross costs more than the maths here)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 def se3_left_jacobian(xi: ArrayLike) -> Array:

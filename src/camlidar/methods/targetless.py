@@ -288,10 +288,12 @@ def _bounded(cost: BatchObjective, T_start: F64, max_m: float, max_rad: float) -
     def f(T: F64) -> F64:
         T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
         v = np.asarray(cost(T), dtype=np.float64).copy()
-        for m in range(T.shape[0]):
-            d = se3.se3_log(T[m] @ T_inv)
-            if np.linalg.norm(d[:3]) > max_m or np.linalg.norm(d[3:]) > max_rad:
-                v[m] = -np.inf
+        # one vectorised log for the batch: a loop over se3_log took about 0.15 s of a
+        # 3 s run (some 4000 candidates)
+        d = se3.se3_log_many(T @ T_inv)
+        out = ((np.sqrt(np.einsum("ij,ij->i", d[:, :3], d[:, :3])) > max_m)
+               | (np.sqrt(np.einsum("ij,ij->i", d[:, 3:], d[:, 3:])) > max_rad))
+        v[out] = -np.inf
         return v
 
     return f
