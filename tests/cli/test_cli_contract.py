@@ -98,6 +98,8 @@ def test_help_does_not_import_heavy_modules(tmp_path: Path) -> None:
         (["export", "r.yaml", "--format", "urdf2"], "invalid choice: 'urdf2'"),
         (["calibrate", "mi"], "required"),
         (["frobnicate"], "invalid choice: 'frobnicate'"),
+        (["simulate", "motion-lrf", "--seed", "-1", "--out", "x"], "expected an integer >= 0"),
+        (["demo", "--seed", "-2"], "expected an integer >= 0"),
     ],
 )
 def test_usage_mistakes_are_one_line_and_exit_1(argv: list[str], words: str,
@@ -109,6 +111,24 @@ def test_usage_mistakes_are_one_line_and_exit_1(argv: list[str], words: str,
     err = capsys.readouterr().err.strip()
     assert words in err and "--help" in err
     assert len(err.splitlines()) == 1
+
+
+def test_method_options_after_the_flags(tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    # The usage line puts key=value after -o: those reach the method's options (here an
+    # unknown one, refused by name), while a stray word is still a usage mistake.
+    data = tmp_path / "data"
+    assert main(["simulate", "motion-lrf", "--out", str(data), "--steps", "4"]) == 0
+    capsys.readouterr()
+    out = tmp_path / "r.yaml"
+    assert main(["calibrate", "handeye", str(data), "-o", str(out), "bogus_option=1"]) == 1
+    assert "no option 'bogus_option'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["calibrate", "handeye", str(data), "-o", str(out), "stray"])
+    assert exc.value.code == 1
+    err = capsys.readouterr().err.strip()
+    assert "unrecognized arguments: stray" in err and len(err.splitlines()) == 1
+    assert not out.exists()
 
 
 @pytest.mark.parametrize("command", ["calibrate", "overlay", "report", "export"])

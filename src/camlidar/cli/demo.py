@@ -6,9 +6,11 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from camlidar.cli.options import seed_argument
+
     p.add_argument("--quick", action="store_true", help="smaller scenarios, for a fast look")
     p.add_argument("--out", default="camlidar-demo", help="folder for results and overlays")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed_argument, default=0, help="random seed (default 0)")
     p.add_argument("--method", action="append", default=[],
                    help="run only this method (repeatable)")
 

@@ -56,7 +56,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args_list = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(args_list)
-    args = parser.parse_args(args_list)
+    args, extra = parser.parse_known_args(args_list)
+    if extra:
+        # Method options after the flags (``calibrate mi DATA -o r.yaml bins=32``, as the
+        # usage line reads): argparse fills a positional list only where it first meets
+        # it, and would call the rest unrecognised.
+        if isinstance(getattr(args, "options", None), list) and all(
+                "=" in a and not a.startswith("-") for a in extra):
+            args.options = [*args.options, *extra]
+        else:
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     if not args.command:
         parser.print_help()
         return 1

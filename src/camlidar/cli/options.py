@@ -12,7 +12,7 @@ import yaml
 from camlidar.errors import InputFormatError
 
 __all__ = ["BAG_FLAGS", "add_bag_arguments", "data_options", "method_kind", "parse_key_values",
-           "read_config_file"]
+           "read_config_file", "seed_argument"]
 
 # ROS bag inputs (DATA = .bag, ROS 2 bag folder, .db3 or .mcap); each flag is an alias of the
 # data option of the same name, shared by every subcommand that reads DATA.
@@ -30,6 +30,18 @@ BAG_FLAGS = (
     ("--sync-tolerance", "S", "seconds within which an image and a scan pair up"),
     ("--target", "FILE", "target YAML file (lrf-target methods)"),
 )
+
+
+def seed_argument(text: str) -> int:
+    """argparse type of ``--seed``: an integer >= 0 (numpy's generators take no negative
+    seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
 
 
 def parse_key_values(items: list[str] | None, what: str = "option") -> dict[str, Any]:

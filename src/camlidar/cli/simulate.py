@@ -7,12 +7,13 @@ import sys
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from camlidar.cli.options import seed_argument
     from camlidar.sim.registry import registered_scenarios
 
     sub = p.add_subparsers(dest="scenario", metavar="SCENARIO")
     for name, sc in registered_scenarios().items():
         sp = sub.add_parser(name, help=sc.summary, description=sc.summary)
-        sp.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        sp.add_argument("--seed", type=seed_argument, default=0, help="random seed (default 0)")
         sp.add_argument("--out", required=True, help="output folder (must not exist or be empty)")
         for opt in sc.options:
             flag = "--" + opt.name.replace("_", "-")
