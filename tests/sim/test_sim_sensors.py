@@ -312,3 +312,13 @@ def test_moving_spinning_lidar_faces_forward_at_the_stop() -> None:
     assert forward_range(a) == pytest.approx(forward_range(b), abs=0.01)
     with pytest.raises(InputFormatError, match="finite"):
         simulate_spinning_lidar(0, speed=float("nan"))
+
+
+def test_scenarios_refuse_images_too_small_to_match() -> None:
+    from camlidar.sim.pushbroom_rig import simulate as simulate_pushbroom_rig
+    from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+    with pytest.raises(InputFormatError, match="at least 16 pixels, got 1 x 188"):
+        simulate_spinning_lidar(0, width=1)
+    with pytest.raises(InputFormatError, match="at least 16 pixels, got 640 x 8"):
+        simulate_pushbroom_rig(0, height=8)

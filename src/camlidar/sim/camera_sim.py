@@ -19,9 +19,24 @@ from camlidar.sim.noise import add_pixel_noise, quantize_uint8
 from camlidar.sim.raycast import RayHits, raycast
 from camlidar.sim.scene import Scene
 
-__all__ = ["pixel_hits", "pixel_rays", "render", "shaded_intensity"]
+__all__ = ["MIN_IMAGE_SIDE", "check_image_size", "pixel_hits", "pixel_rays", "render",
+           "shaded_intensity"]
 
 Array = NDArray[np.float64]
+
+# Smallest simulated image side: below it no method has a scene to match (the targetless
+# costs refuse images under 2 x 2 pixels; a checkerboard needs tens of pixels).
+MIN_IMAGE_SIDE = 16
+
+
+def check_image_size(width: int, height: int, scenario: str) -> None:
+    """Raise InputFormatError unless a ``scenario``'s images are at least
+    :data:`MIN_IMAGE_SIDE` pixels each way."""
+    if not (width >= MIN_IMAGE_SIDE and height >= MIN_IMAGE_SIDE):
+        raise InputFormatError(
+            f"{scenario}: width and height: expected at least {MIN_IMAGE_SIDE} pixels, got "
+            f"{width} x {height}")
+
 
 # Small memo of recent cameras' rays: scenarios render many frames with a few cameras, and
 # undistorting every pixel again costs as much as the ray casting.

@@ -32,7 +32,7 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
-from camlidar.sim.camera_sim import render
+from camlidar.sim.camera_sim import check_image_size, render
 from camlidar.sim.lidar_sim import LrfModel, pushbroom_scans
 from camlidar.sim.noise import perturb_pose
 from camlidar.sim.registry import Option, Scenario, SimulatedDataset, register_scenario
@@ -271,6 +271,7 @@ def simulate(
         raise InputFormatError("pushbroom-rig: noise levels and lead must be >= 0")
     if street not in STREETS:
         raise InputFormatError(f"pushbroom-rig street: one of {', '.join(STREETS)}, got {street!r}")
+    check_image_size(width, height, "pushbroom-rig")
     rng = np.random.default_rng(seed)
     mounts = mount_transforms()
     f = 0.62 * width  # ~78 deg horizontal field of view at any resolution

@@ -54,7 +54,7 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
-from camlidar.sim.camera_sim import render, shaded_intensity
+from camlidar.sim.camera_sim import check_image_size, render, shaded_intensity
 from camlidar.sim.lidar_sim import SpinningLidarModel
 from camlidar.sim.noise import add_pixel_noise, add_range_noise, quantize_uint8
 from camlidar.sim.raycast import raycast
@@ -242,6 +242,7 @@ def simulate_spinning_lidar(
     rolling shutter, row ``v`` of an ``H``-row image exposed ``v * rolling_shutter / H``
     after the image's time)."""
     _check_options(scene, n_scans, cameras)
+    check_image_size(width, height, "spinning-lidar")
     motion = (speed, yaw_rate, camera_delay, speed_spread, image_delay, yaw_rate_spread,
               rolling_shutter)
     if not all(np.isfinite(v) for v in motion):
