@@ -11,6 +11,7 @@ import pytest
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.io.dataset import load_dataset
+from camlidar.io.frame_selection import select_frames
 from camlidar.io.kitti import (
     find_raw_drive,
     oxts_lidar_twist,
@@ -162,6 +163,9 @@ def test_index_options() -> None:
     assert parse_index_list(7, 10, "frames") == [7]
     with pytest.raises(InputFormatError):
         parse_index_list("a-b", 10, "frames")
+    assert select_frames({"frames": "3,1,5"}, 10) == [3, 1, 5]
+    with pytest.raises(InputFormatError, match=r"frame\(s\) 1, 3 selected more than once"):
+        select_frames({"frames": "3,1,3,1,2"}, 10)
 
 
 def test_bad_options(shared_data: Path) -> None:

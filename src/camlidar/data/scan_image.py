@@ -188,6 +188,10 @@ class ScanImageObservations:
                 raise InputFormatError(f"camera index {i}: data has {len(self.cameras)} cameras")
         if not fi or not ci:
             raise InsufficientDataError("subset: no frames or no cameras selected")
+        for what, idx in (("frame", fi), ("camera", ci)):
+            if len(set(idx)) != len(idx):
+                # a repeated frame would count as independent data
+                raise InputFormatError(f"subset: a {what} index repeats: {idx}")
         T_new0_rig = self.T_cam_rig[ci[0]]
         T_rig_new0 = se3.inverse(T_new0_rig)
         Ts = tuple(self.T_cam_rig[i] @ T_rig_new0 for i in ci)

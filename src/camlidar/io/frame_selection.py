@@ -65,6 +65,12 @@ def select_frames(options: Mapping[str, Any], n: int,
     for i in frames:
         if not 0 <= i < n:
             raise InputFormatError(f"option frames: index {i} out of range (0..{n - 1})")
+    twice = sorted({i for i in frames if frames.count(i) > 1})
+    if twice:
+        # a repeated frame would count as independent data (twice the votes, and the frame
+        # jackknife would leave out one copy of it)
+        raise InputFormatError(
+            f"option frames: frame(s) {', '.join(map(str, twice))} selected more than once")
     m = options.get("max_frames")
     if m is None and "frames" not in options:
         m = default_max
