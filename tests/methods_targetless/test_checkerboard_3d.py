@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from camlidar.data.board_scan import BoardScanObservations
-from camlidar.errors import DegenerateConfigurationError, InsufficientDataError
+from camlidar.errors import DegenerateConfigurationError, InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.io.dataset import load_dataset
 from camlidar.methods.registry import get_method, resolve_config
@@ -53,3 +53,17 @@ def test_too_few_or_parallel_views(lcct: BoardScanObservations) -> None:
     # One view repeated: a single static plane everywhere, nothing left for the board.
     with pytest.raises((InsufficientDataError, DegenerateConfigurationError)):
         m.calibrate(same, resolve_config(m, {}), None)
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"ransac_threshold_m": 0.0}, "ransac_threshold_m"),
+    ({"ransac_threshold_m": -1.0}, "ransac_threshold_m"),
+    ({"ransac_iterations": 0}, r"ransac_iterations: expected a value in \[1, 10000\]"),
+    ({"points_per_view": 2}, r"points_per_view: expected a value in \[3, inf\)"),
+    ({"seed": -1}, "seed"),
+])
+def test_bad_options_are_refused(lcct: BoardScanObservations, bad: dict[str, float],
+                                 words: str) -> None:
+    m = get_method("checkerboard-3d")
+    with pytest.raises(InputFormatError, match=words):
+        m.calibrate(lcct, {**resolve_config(m, {}), **bad}, None)

@@ -119,6 +119,15 @@ def test_typed_errors(garage) -> None:  # type: ignore[no-untyped-def]
         m.calibrate(obs, resolve_config(m, {"contrast_px": -1.0}), None)
     with pytest.raises(InputFormatError, match="coarse_statistic"):
         m.calibrate(obs, resolve_config(m, {"coarse_statistic": "sift"}), None)
+    with pytest.raises(InputFormatError, match="a frame index repeats"):
+        m.calibrate(obs, resolve_config(m, {"frames": "0,1,0"}), None)
+    for bad, words in (({"global_step_cm": 0.0}, "global_step_cm"),
+                       ({"fov_margin_deg": -5.0}, "fov_margin_deg"),
+                       ({"seed": -1}, r"'seed' of 'mi': expected a value in \[0, inf\)"),
+                       ({"contrast_px": float("nan")}, "'contrast_px' of 'mi' is NaN"),
+                       ({"blur_levels_px": [1.0, 1e7]}, "each blur 0 .. 100 px")):
+        with pytest.raises(InputFormatError, match=words):
+            m.calibrate(obs, resolve_config(m, bad), None)
     # Every point behind the cameras: nothing to match, a clear error, not a NaN result.
     from camlidar.data.scan_image import ScanImageFrame
     from camlidar.data.sensors import PointCloud

@@ -151,8 +151,10 @@ def test_the_readout_is_found_with_the_pose_and_the_command_says_so(
 @pytest.mark.parametrize("options, match", [
     ({"estimate_rolling_shutter": "yes"}, "must be bool"),
     ({"estimate_rolling_shutter": True, "rolling_shutter_s": 0.03}, "not both"),
-    ({"estimate_rolling_shutter": True, "rolling_shutter_bound_s": 0.5}, r"seconds <= 0.2"),
-    ({"estimate_rolling_shutter": True, "rolling_shutter_bound_s": 0.0}, "a bound above 0"),
+    ({"estimate_rolling_shutter": True, "rolling_shutter_bound_s": 0.5},
+     r"rolling_shutter_bound_s' of 'mi': expected a value in \(0, 0.2\], got 0.5"),
+    ({"estimate_rolling_shutter": True, "rolling_shutter_bound_s": 0.0},
+     r"rolling_shutter_bound_s' of 'mi': expected a value in \(0, 0.2\], got 0.0"),
 ])
 def test_bad_options_are_refused(options: dict[str, Any], match: str) -> None:
     still = simulate_spinning_lidar(0, scene="garage", n_scans=2, width=207, height=63)

@@ -6,7 +6,8 @@ import argparse
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--verbose", "-v", action="store_true", help="also list each method's options")
+    p.add_argument("--verbose", "-v", action="store_true",
+                   help="also list each method's options, their defaults and ranges")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -20,5 +21,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name:<{width}}  {m.summary}  [data: {', '.join(m.observation_kinds)}]")
         if args.verbose:
             for key, value in m.defaults.items():
-                print(f"{'':<{width}}    {key} = {value!r}")
+                # the range a value must lie in, which calibrate checks before any work
+                rng = f"  in {m.ranges[key]}" if key in m.ranges else ""
+                print(f"{'':<{width}}    {key} = {value!r}{rng}")
     return 0

@@ -29,7 +29,7 @@ from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
 from camlidar.errors import DegenerateConfigurationError, InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
-from camlidar.methods.registry import Method, register
+from camlidar.methods.registry import Method, check_ranges, register
 
 __all__ = ["board_plane_camera", "board_plane_lidar", "calibrate_checkerboard_3d"]
 
@@ -45,6 +45,16 @@ DEFAULTS: dict[str, Any] = {
     "ransac_iterations": 400,
     "points_per_view": 800,
     "seed": 0,
+}
+RANGES: dict[str, str] = {
+    # a point's distance to the board's plane, metres
+    "ransac_threshold_m": "(0, 0.5]",
+    # every hypothesis is scored against up to 4000 points at once: 10^4 of them take
+    # 320 MB, more would exhaust the memory
+    "ransac_iterations": "[1, 10000]",
+    # three points fix a plane
+    "points_per_view": "[3, inf)",
+    "seed": "[0, inf)",
 }
 
 
@@ -140,6 +150,7 @@ def calibrate_checkerboard_3d(
         raise InputFormatError(
             f"checkerboard-3d: expects board-scan data, got {type(obs).__name__}"
         )
+    check_ranges(config, RANGES)  # resolve_config's check, for a config made in code
     rng = np.random.default_rng(int(config["seed"]))
     thr = float(config["ransac_threshold_m"])
     iters = int(config["ransac_iterations"])
@@ -295,5 +306,6 @@ register(
         calibrate=calibrate_checkerboard_3d,
         defaults=dict(DEFAULTS),
         scenario="board-3d",
+        ranges=RANGES,
     )
 )

@@ -62,6 +62,23 @@ DEFAULTS: dict[str, Any] = {
     "stride": 1,
     "compare_opencv": False,
 }
+# The numeric options' ranges (registry.Method.ranges, checked by resolve_config).
+RANGES: dict[str, str] = {
+    "sigma_rotation_deg": "(0, inf)",
+    "sigma_translation_m": "(0, inf)",
+    # scipy's least_squares f_scale (the Huber threshold in whitened units)
+    "huber_scale": "(0, inf)",
+    # 0 keeps every motion that rotates at all; a rotation angle is at most 180 deg, so 180
+    # would drop them all
+    "min_rotation_deg": "[0, 180)",
+    # ratios to the largest eigenvalue of the information; 0 reports none
+    "unobservable_ratio": "[0, 1]",
+    "weak_ratio": "[0, 1]",
+    "camera_height_sigma": "(0, inf)",
+    # share of the scan points each match counts (the Hausdorff matcher refuses others)
+    "k_fraction": "(0, 1]",
+    "stride": "[1, inf)",
+}
 
 
 def _check_choice(config: Mapping[str, Any], key: str, choices: tuple[str, ...]) -> str:
@@ -318,5 +335,6 @@ register(
         defaults=DEFAULTS,
         scenario="motion-lrf",
         demo_config={},
+        ranges=RANGES,
     )
 )

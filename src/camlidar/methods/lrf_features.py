@@ -56,6 +56,7 @@ from camlidar.targets.scan_lines import (
 
 __all__ = [
     "SNAPSHOT_DEFAULTS",
+    "SNAPSHOT_RANGES",
     "PreparedSnapshot",
     "bundle_snapshot",
     "candidate_cost",
@@ -82,6 +83,11 @@ SNAPSHOT_DEFAULTS: dict[str, Any] = {
     "scale_covariance": True,
     "max_sigma_m": 0.25,
     "max_sigma_deg": 10.0,
+}
+# Ranges of the numeric options above (registry.Method.ranges).
+SNAPSHOT_RANGES: dict[str, str] = {
+    "max_sigma_m": "(0, inf)",
+    "max_sigma_deg": "(0, 180]",
 }
 
 

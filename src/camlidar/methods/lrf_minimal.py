@@ -39,6 +39,7 @@ from camlidar.data.result import CalibrationResult
 from camlidar.errors import DegenerateConfigurationError, InsufficientDataError
 from camlidar.methods.lrf_features import (
     SNAPSHOT_DEFAULTS,
+    SNAPSHOT_RANGES,
     PreparedSnapshot,
     make_result,
     prepare_snapshots,
@@ -89,6 +90,12 @@ DEFAULTS: dict[str, Any] = {
     "ransac_iterations": 30,
     "inlier_sigmas": 3.0,
     "seed": 0,
+}
+RANGES: dict[str, str] = {
+    **SNAPSHOT_RANGES,
+    "ransac_iterations": "[1, inf)",
+    "inlier_sigmas": "(0, inf)",
+    "seed": "[0, inf)",
 }
 
 
@@ -190,6 +197,7 @@ register(
         defaults=DEFAULTS,
         scenario="checkerboard-lrf",
         demo_config={"ransac_iterations": 10},
+        ranges=RANGES,
     )
 )
 register(
@@ -200,5 +208,6 @@ register(
         calibrate=zhou_calibrate,
         defaults=DEFAULTS,
         scenario="checkerboard-lrf",
+        ranges=RANGES,
     )
 )

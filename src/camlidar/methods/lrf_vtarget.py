@@ -69,6 +69,7 @@ from camlidar.errors import DegenerateConfigurationError, InputFormatError, Insu
 from camlidar.geometry.se3 import make_transform, rotation_angle, transform_points
 from camlidar.methods.lrf_features import (
     SNAPSHOT_DEFAULTS,
+    SNAPSHOT_RANGES,
     PreparedSnapshot,
     bundle_snapshot,
     candidate_cost,
@@ -111,6 +112,13 @@ DEFAULTS: dict[str, Any] = {
     # after calibrating, plan this many further snapshots' placements (lrf_placement; ~2 s
     # each) given the snapshots so far, and add them to the guidance; 0: none
     "suggest_next": 0,
+}
+RANGES: dict[str, str] = {
+    **SNAPSHOT_RANGES,
+    # a ridge this far from parallel to the scan line; 90 would refuse every snapshot
+    "min_ridge_angle_deg": "[0, 90)",
+    "single_snapshot_rule_margin_deg": "[0, 45]",
+    "suggest_next": "[0, 50]",
 }
 
 
@@ -563,5 +571,6 @@ register(
         defaults=DEFAULTS,
         scenario="vtarget",
         demo_config={},
+        ranges=RANGES,
     )
 )

@@ -20,6 +20,7 @@ from camlidar.data.result import CalibrationResult
 from camlidar.errors import InsufficientDataError
 from camlidar.methods.lrf_features import (
     SNAPSHOT_DEFAULTS,
+    SNAPSHOT_RANGES,
     linear_solve,
     make_result,
     prepare_snapshots,
@@ -83,5 +84,6 @@ register(
         defaults=DEFAULTS,
         scenario="checkerboard-lrf",
         demo_config={},
+        ranges=SNAPSHOT_RANGES,
     )
 )

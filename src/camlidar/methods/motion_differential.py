@@ -161,6 +161,40 @@ DEFAULTS: dict[str, Any] = {
     "twist_prior_deg": 0.1,
     "twist_prior_m": 0.005,
 }
+# The numeric options' ranges (registry.Method.ranges, checked by resolve_config).
+RANGES: dict[str, str] = {
+    # a simplex step (rotation) of more than half a turn means nothing
+    "global_step_deg": "(0, 180]",
+    "global_subsample": "[1, inf)",
+    # below 20 counts as 20
+    "global_max_evals": "[1, inf)",
+    "multistart_keep": "[1, inf)",
+    # share of the best-seeing candidate's laser points in view; 0 drops none
+    "multistart_min_view": "[0, 1]",
+    # 0 merges none, 180 all
+    "multistart_merge_deg": "[0, 180]",
+    # scipy's least_squares f_scale
+    "f_scale": "(0, inf)",
+    # regulariser of the normal flow's division by the gradient: 0 divides by zero on flat
+    # patches
+    "gradient_eps": "(0, inf)",
+    # minimum counts and gradient: 0 switches the check off
+    "min_points": "[0, inf)",
+    "min_gradient": "[0, inf)",
+    "min_textured_points": "[0, inf)",
+    # 0: every pair
+    "max_pairs": "[0, inf)",
+    # scipy's least_squares max_nfev
+    "max_nfev": "[1, inf)",
+    # a median rotation disagreement; 180 accepts any
+    "rotation_start_max_residual_deg": "(0, 180]",
+    # a ratio to the largest eigenvalue of the information; 0 reports none
+    "weak_ratio": "[0, 1]",
+    # 0: no prior
+    "translation_prior_m": "[0, inf)",
+    "twist_prior_deg": "[0, inf)",
+    "twist_prior_m": "[0, inf)",
+}
 
 _MOTIONS = ("auto", "given", "odometry", "joint", "eight")
 
@@ -984,5 +1018,6 @@ register(
         defaults=DEFAULTS,
         scenario="motion-lrf",
         demo_config={"max_pairs": 8},
+        ranges=RANGES,
     )
 )

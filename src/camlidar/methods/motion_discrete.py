@@ -119,6 +119,35 @@ DEFAULTS: dict[str, Any] = {
     "prior_xyz_rpy": None,
     "prior_sigma": None,
 }
+# The numeric options' ranges (registry.Method.ranges, checked by resolve_config); the
+# options passed on to the hand-eye start share handeye's.
+RANGES: dict[str, str] = {
+    "sigma_px": "(0, inf)",
+    "fiducial_sigma_m": "(0, inf)",
+    "fiducial_sigma_deg": "(0, inf)",
+    # floors of the per-step sigmas: beyond a metre or 45 deg the weights lose every digit
+    # of the information matrix (a LinAlgError at 10^7)
+    "fiducial_sigma_floor_m": "(0, 1]",
+    "fiducial_sigma_floor_deg": "(0, 45]",
+    "k_fraction": handeye.RANGES["k_fraction"],
+    "stride": handeye.RANGES["stride"],
+    # cv2.calcOpticalFlowPyrLK asserts a window above 2 px; a huge one exhausts its memory
+    "track_window": "[3, 255]",
+    # tracks are kept below this forward-backward disagreement: 0 keeps none
+    "track_fb_px": "(0, inf)",
+    "epipolar_loss_scale": "(0, inf)",
+    # cv2.goodFeaturesToTrack: maxCorners 0 is no limit, qualityLevel (relative to the best
+    # corner) > 0, minDistance >= 0; it asserts on the others
+    "max_corners": "[0, inf)",
+    "corner_quality": "(0, 1]",
+    "corner_distance": "[0, inf)",
+    # 0 drops the Hausdorff term of eq. 17
+    "alpha": "[0, inf)",
+    "max_iterations": "[1, inf)",
+    "odometry_sigma_m": "(0, inf)",
+    "odometry_sigma_deg": "(0, inf)",
+    "camera_height_sigma": handeye.RANGES["camera_height_sigma"],
+}
 
 
 def _pair_steps(value: Any) -> list[int]:
@@ -480,5 +509,6 @@ register(
         defaults=DEFAULTS,
         scenario="motion-lrf",
         demo_config={"max_iterations": 2},
+        ranges=RANGES,
     )
 )

@@ -59,7 +59,8 @@ from camlidar.optim.pushbroom_alt import (
     run_lower,
 )
 
-__all__ = ["DEFAULTS", "calibrate_pushbroom", "camera_costs", "make_executor", "nid_sandwich"]
+__all__ = ["DEFAULTS", "RANGES", "calibrate_pushbroom", "camera_costs", "make_executor",
+           "nid_sandwich"]
 
 F64 = NDArray[np.float64]
 
@@ -97,6 +98,49 @@ DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "covariance": True,
     "nid_floor": 1e-4,
+}
+# The numeric options' ranges (registry.Method.ranges), refused before any work. The
+# integer bounds are those option_int checks again where the options are read.
+RANGES: dict[str, str] = {
+    "workers": "[1, inf)",
+    # 0 stops after the first iteration; inf: no limit
+    "time_limit_s": "[0, inf]",
+    "iterations": "[1, inf)",
+    # P shrinks by omega each iteration (alternating_optimisation's check)
+    "omega": "(0, 1]",
+    "sigma_t_m": "(0, inf)",
+    "sigma_phi_rad": "(0, inf)",
+    # 0: never stop on the step size, run every iteration
+    "tol_mm": "[0, inf)",
+    "tol_deg": "[0, inf)",
+    # the rig's P_ab is inverted: 0 is singular, a negative sigma squares to a positive one
+    "rig_sigma_mm": "(0, inf)",
+    "rig_sigma_deg": "(0, inf)",
+    "nm_evals": "[10, inf)",
+    "nm_restarts": "[0, inf)",  # 0: plain Nelder-Mead
+    "restart_evals": "[10, inf)",
+    # an edge of 0 leaves those axes out of the first simplex (and divides the Newton step)
+    "simplex_cm": "(0, inf)",
+    "simplex_deg": "(0, inf)",
+    # intensity bins are uint8: from 257 on the brightest beams wrap round to bin 0
+    "bins": "[2, 256]",
+    "blur_px": "[0, inf)",  # 0: no blur
+    "max_images": "[1, inf)",
+    "image_stride": "[1, inf)",
+    # metres driven since the image, negative before it (a forward-looking LRF); their order
+    # is checked by swathe_window
+    "swathe_from_m": "(-inf, inf)",
+    "swathe_to_m": "(-inf, inf)",
+    # a margin inside the image; a negative one keeps beams outside it that vote or not as
+    # the search moves, and tan() turns over at 90
+    "border_deg": "[0, 90)",
+    # images with fewer than 200 voting beams are dropped
+    "max_points_per_image": "[200, inf)",
+    # 0: no perturbation; a negative size would only flip the drawn direction
+    "init_perturb_cm": "[0, inf)",
+    "init_perturb_deg": "[0, inf)",
+    "seed": "[0, inf)",
+    "nid_floor": "[0, inf)",  # 0: no floor; negative makes the covariance indefinite
 }
 MODES = ("alt", "joint", "nid", "mi")
 
@@ -406,5 +450,6 @@ METHOD = register(
         scenario="pushbroom-rig",
         demo_config={"executor": "serial", "iterations": 3, "nm_evals": 150, "nm_restarts": 1,
                      "max_images": 4, "init_xyz_rpy": _DEMO_INIT},
+        ranges=dict(RANGES),
     )
 )

@@ -7,6 +7,7 @@ A method is ``calibrate(observations, config, initial) -> CalibrationResult`` wh
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,9 +18,12 @@ from camlidar.errors import InputFormatError
 __all__ = [
     "Method",
     "Objective",
+    "check_ranges",
     "get_method",
     "get_objective",
+    "in_interval",
     "option_int",
+    "parse_interval",
     "register",
     "register_objective",
     "registered_methods",
@@ -45,6 +49,10 @@ class Method:
             needs one, iteration caps), with and without ``--quick``.
         demo_note: one line the demo prints under its table when the simulated scenario is
             known to mislead the method (what it does on real data instead), or ``""``.
+        ranges: the interval of every numeric option, in interval notation (``"[0, 1)"``,
+            ``"(0, inf)"``, ``"[1, 50]"``): :func:`resolve_config` refuses a value outside
+            it before any work, so that a mistyped number is an error naming the option,
+            not a traceback from inside a solver or a silently meaningless run.
     """
 
     name: str
@@ -55,6 +63,17 @@ class Method:
     scenario: str | None = None
     demo_config: Mapping[str, Any] = field(default_factory=dict)
     demo_note: str = ""
+    ranges: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # programming errors, caught when the method module is imported (and by the tests)
+        for key, text in self.ranges.items():
+            if key not in self.defaults:
+                raise ValueError(f"method {self.name!r}: range for unknown option {key!r}")
+            default = self.defaults[key]
+            if not in_interval(default, parse_interval(text)):
+                raise ValueError(f"method {self.name!r}: default {key}={default!r} outside "
+                                 f"its range {text}")
 
 
 @dataclass(frozen=True)
@@ -144,8 +163,48 @@ def resolve_config(method: Method, given: Mapping[str, Any] | None) -> dict[str,
             )
         if isinstance(default, float) and isinstance(value, int):
             value = float(value)
+        if isinstance(value, float) and math.isnan(value):
+            # a YAML config's .nan passes the type check and then compares false everywhere
+            raise InputFormatError(f"option {key!r} of {method.name!r} is NaN")
+        if key in method.ranges and not in_interval(value, parse_interval(method.ranges[key])):
+            raise InputFormatError(
+                f"option {key!r} of {method.name!r}: expected a value in "
+                f"{method.ranges[key]}, got {value!r}")
         out[key] = value
     return out
+
+
+Interval = tuple[float, float, bool, bool]  # lo, hi, lo inclusive, hi inclusive
+
+
+def parse_interval(text: str) -> Interval:
+    """``"[0, 1)"`` -> (0.0, 1.0, True, False); ``inf`` for an open end."""
+    t = text.strip()
+    lo_s, sep, hi_s = t[1:-1].partition(",")
+    if not sep or t[0] not in "[(" or t[-1] not in "])":
+        raise ValueError(f"not an interval: {text!r}")
+    lo, hi = float(lo_s), float(hi_s)
+    if not lo <= hi:
+        raise ValueError(f"empty interval: {text!r}")
+    return lo, hi, t[0] == "[", t[-1] == "]"
+
+
+def in_interval(value: Any, interval: Interval) -> bool:
+    """Whether a number lies in ``interval`` (a bool or a non-number never does)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    lo, hi, lo_in, hi_in = interval
+    v = float(value)
+    return (v >= lo if lo_in else v > lo) and (v <= hi if hi_in else v < hi)
+
+
+def check_ranges(config: Mapping[str, Any], ranges: Mapping[str, str]) -> None:
+    """Raise InputFormatError naming the first option of ``config`` outside its range (for
+    a config made in code, which :func:`resolve_config` has not seen)."""
+    for key, text in ranges.items():
+        if key in config and not in_interval(config[key], parse_interval(text)):
+            raise InputFormatError(f"option {key}: expected a value in {text}, got "
+                                   f"{config[key]!r}")
 
 
 def option_int(config: Mapping[str, Any], key: str, lo: int, hi: int | None = None) -> int:

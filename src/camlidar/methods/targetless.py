@@ -73,7 +73,7 @@ from camlidar.costs.scan_image_cost import (
 )
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
-from camlidar.data.rolling_shutter import readout_option
+from camlidar.data.rolling_shutter import MAX_READOUT_S, readout_option
 from camlidar.data.scan_image import MOTION_SOURCES, ScanImageObservations
 from camlidar.errors import (
     CalibrationError,
@@ -82,7 +82,7 @@ from camlidar.errors import (
     InsufficientDataError,
 )
 from camlidar.geometry import se3
-from camlidar.methods.registry import CalibrateFn, Method, option_int, register
+from camlidar.methods.registry import CalibrateFn, Method, check_ranges, option_int, register
 from camlidar.methods.targetless_clock import (
     check_motion_spread,
     clock_offset_covariance,
@@ -201,6 +201,27 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     "rolling_shutter_bound_s": 0.1,
 }
 EDGE_DEFAULTS: dict[str, Any] = {**DEFAULTS, "restarts": 2}
+# The numeric options' ranges (registry.Method.ranges; the same bounds calibrate_scan_image
+# checks for callers that pass a config of their own).
+RANGES: dict[str, str] = {
+    "bins": "[2, 256]",
+    # the local contrast's scale, px (6 by default; a Gaussian of 10^7 px exhausts memory)
+    "contrast_px": "[0, 200]",
+    "global_step_cm": "(0, 100]",
+    "max_iterations": "[1, 10000]",
+    "final_step": "[0, 0.5]",
+    "restarts": "[0, 50]",
+    "coarse_restarts": "[0, 50]",
+    "min_overlap": "[0, 1)",
+    "seed": "[0, inf)",
+    "fov_margin_deg": "[0, 45]",
+    "max_offset_m": "(0, inf)",
+    "max_offset_deg": "(0, 180]",
+    "covariance_block_px": "[1, inf)",
+    "rolling_shutter_s": f"[0, {MAX_READOUT_S}]",
+    "clock_offset_bound_s": "(0, 1]",
+    "rolling_shutter_bound_s": f"(0, {MAX_READOUT_S}]",
+}
 QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
 
 
@@ -694,8 +715,9 @@ def calibrate_scan_image(
             f"guess's votes, got {min_overlap!r}"
         )
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
-    if any(not b >= 0 for b in levels):
-        raise InputFormatError(f"option blur_levels_px: blur must be >= 0, got {levels}")
+    if any(not 0 <= b <= 100 for b in levels):
+        # (a Gaussian of millions of pixels exhausts the memory)
+        raise InputFormatError(f"option blur_levels_px: each blur 0 .. 100 px, got {levels}")
     if config["optimizer"] not in ("bb", "nelder-mead", "none"):
         raise InputFormatError(
             f"option optimizer: 'bb', 'nelder-mead' or 'none', got {config['optimizer']!r}"
@@ -704,6 +726,8 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option contrast_px: expected >= 0 (0 = plain grey), got {config['contrast_px']!r}"
         )
+    check_ranges(config, RANGES)  # resolve_config's check, for a config made in code
+    seed = option_int(config, "seed", 0)
     estimate_clock = _estimate_option(config, "estimate_clock_offset", statistic)
     clock_bound = config.get("clock_offset_bound_s", 0.05)
     if (isinstance(clock_bound, bool) or not isinstance(clock_bound, (int, float))
@@ -759,7 +783,7 @@ def calibrate_scan_image(
                 "reflectivity is constant over all points: MI/chi2/NID have nothing to match; "
                 "use the 'edge' method"
             )
-    rng = np.random.default_rng(int(config["seed"]))
+    rng = np.random.default_rng(seed)
     evals = 0
     T = T_start
 
@@ -1011,7 +1035,7 @@ def calibrate_scan_image(
         # Then along the ridge as a quadratic over a wider box sees it, where the steps
         # above stop on its bumps; each move climbs again (the same rng every call, so the
         # result does not depend on how often the final search ran before).
-        rng_ridge = np.random.default_rng((int(config["seed"]), _RIDGE_STREAM))
+        rng_ridge = np.random.default_rng((seed, _RIDGE_STREAM))
         for _ in range(_RIDGE_ROUNDS):
             ch = PoseChart(T1)
             r_scan = ridge_scan(c, ch, rng_ridge)
@@ -1367,5 +1391,7 @@ for _name in ("mi", "chi2", "nid", "edge"):
             scenario="spinning-lidar",
             demo_config=dict(QUICK),
             demo_note=_EDGE_DEMO_NOTE if _name == "edge" else "",
+            ranges={k: v for k, v in RANGES.items()
+                    if k in (EDGE_DEFAULTS if _name == "edge" else HISTOGRAM_DEFAULTS)},
         )
     )
