@@ -93,6 +93,24 @@ def test_raw_calib_inside_drive_and_in_parent(shared_data: Path, tmp_path: Path)
         read_kitti_raw(drive)
 
 
+
+def test_non_finite_calibration_fields_are_named(shared_data: Path, tmp_path: Path) -> None:
+    # A NaN in a field is said as such (it was called a missing field before).
+    src = find_raw_drive(shared_data / RAW5)
+    for name, key, bad, words in (
+            ("calib_velo_to_cam.txt", "R", "nan 0 0 0 1 0 0 0 1", "'R' holds NaN or infinity"),
+            ("calib_cam_to_cam.txt", "S_rect_02", "nan 375", "'S_rect_02' is no image size")):
+        drive = tmp_path / name / key
+        drive.mkdir(parents=True)
+        for f in ("calib_cam_to_cam.txt", "calib_velo_to_cam.txt"):
+            shutil.copy(src / f, drive / f)
+        lines = (drive / name).read_text().splitlines()
+        (drive / name).write_text("\n".join(
+            f"{key}: {bad}" if ln.startswith(f"{key}:") else ln for ln in lines) + "\n")
+        with pytest.raises(InputFormatError, match=words):
+            read_raw_calibration(drive)
+
+
 def test_max_frames_spreads_over_the_selection(shared_data: Path) -> None:
     # Drive 0005 holds every 7th frame of the drive: 22 frames, stems 0, 7, ..., 147.
     obs = read_kitti_raw(shared_data / RAW5, {"max_frames": 10})

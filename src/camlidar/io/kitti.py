@@ -149,6 +149,7 @@ def parse_calib_text(path: Path) -> dict[str, F64]:
     """``key: v v v`` lines of a KITTI calibration file -> {key: float64 vector}.
 
     Lines whose values are not numbers (``calib_time: 09-Jan-2012 ...``) are skipped.
+    Non-finite numbers are kept (the field's reader refuses them by name).
     """
     try:
         text = path.read_text(encoding="utf-8", errors="strict")
@@ -163,7 +164,9 @@ def parse_calib_text(path: Path) -> dict[str, F64]:
             vals = np.array([float(v) for v in rest.split()], dtype=np.float64)
         except ValueError:
             continue
-        if vals.size and np.all(np.isfinite(vals)):
+        if vals.size:
+            # non-finite values are kept: the field's reader names them (_matrix), instead
+            # of calling the field missing
             out[key.strip()] = vals
     return out
 
@@ -176,6 +179,8 @@ def _matrix(d: Mapping[str, F64], key: str, shape: tuple[int, int], path: Path) 
         raise InputFormatError(
             f"{path}: field {key!r} has {v.size} numbers, expected {shape[0] * shape[1]}"
         )
+    if not np.all(np.isfinite(v)):
+        raise InputFormatError(f"{path}: field {key!r} holds NaN or infinity")
     return v.reshape(shape)
 
 
@@ -222,6 +227,8 @@ def read_raw_calibration(drive: str | Path) -> KittiCalibration:
     for i in P:
         s = dc.get(f"S_rect_0{i}")
         if s is not None and s.size == 2:
+            if not (np.all(np.isfinite(s)) and np.all(s >= 1)):
+                raise InputFormatError(f"{c2c}: field 'S_rect_0{i}' is no image size: {s}")
             sizes[i] = (round(float(s[0])), round(float(s[1])))
     R0 = _matrix(dc, "R_rect_00", (3, 3), c2c)
     R = _matrix(dv, "R", (3, 3), v2c)
