@@ -36,6 +36,9 @@ def test_noise_free_recovery_and_too_few_views() -> None:
     assert translation_error_m(res.primary.T, T_TRUE) < 1e-8
     with pytest.raises(InsufficientDataError, match="at least 5 board planes"):
         zhang_pless_calibrate(_obs(2, 3, 0.0, 0.0), DEFAULTS)
+    for bad in (-5, [10, -10], [0, 270], ["a", 1]):
+        with pytest.raises(InputFormatError, match="bearing_window_deg"):
+            zhang_pless_calibrate(_obs(1, 6, 0.0, 0.0), {**DEFAULTS, "bearing_window_deg": bad})
 
 
 def test_dataset_round_trip_gives_the_same_calibration(tmp_path) -> None:

@@ -17,7 +17,7 @@ from typing import Any
 
 from camlidar.data.lrf_target import LrfTargetObservations
 from camlidar.data.result import CalibrationResult
-from camlidar.errors import InsufficientDataError
+from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.methods.lrf_features import (
     SNAPSHOT_DEFAULTS,
     SNAPSHOT_RANGES,
@@ -37,6 +37,20 @@ DEFAULTS: dict[str, Any] = {
 }
 
 
+def _check_bearing_window(window: Any) -> None:
+    """Option ``bearing_window_deg``: null, or [from, to] degrees of LRF bearing with from <
+    to, each within +-180 (the board's segment is searched there)."""
+    if window is None:
+        return
+    ok = (isinstance(window, (list, tuple)) and len(window) == 2
+          and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in window)
+          and -180.0 <= float(window[0]) < float(window[1]) <= 180.0)
+    if not ok:
+        raise InputFormatError(
+            "option bearing_window_deg: expected null or [from, to] degrees of LRF bearing, "
+            f"-180 <= from < to <= 180, got {window!r}")
+
+
 def zhang_pless_calibrate(
     obs: LrfTargetObservations,
     config: Mapping[str, Any],
@@ -48,6 +62,7 @@ def zhang_pless_calibrate(
     well-spread views).
     """
     cfg = {**DEFAULTS, **dict(config)}
+    _check_bearing_window(cfg["bearing_window_deg"])
     prepared, skipped = prepare_snapshots(obs, "any", cfg)
     if not prepared:
         raise InsufficientDataError("no usable checkerboard view: " + "; ".join(skipped))
