@@ -420,6 +420,7 @@ def sim_study(
     checkpoint: Callable[[list[dict[str, Any]]], None] | None = None,
     image_scale: int = 1,
     extra: dict[str, Any] | None = None,
+    lidar: str = "hdl64e",
 ) -> list[dict[str, Any]]:
     """Error spread against the reported uncertainty on a pool of simulated streets.
 
@@ -436,7 +437,8 @@ def sim_study(
     The images are 414x125 pixels times ``image_scale`` over the same field of view (3:
     KITTI's 1242x375); the method keeps its defaults, so ``contrast_px`` stays 6 pixels, a
     third of the angle at scale 3, as on KITTI. ``extra``: method options set on top of the
-    defaults.
+    defaults. ``lidar``: the simulated head (``hdl64e``, or ``vlp16``: 16 lines 2 deg apart,
+    0.2 deg azimuth steps, 3 cm range noise; the same streets).
 
     NEES = e^T C^-1 e with C the reported covariance (the CRLB of independent votes times
     the inflation tau); 6 expected, 95 % of trials below 12.59 when C is honest.
@@ -449,7 +451,7 @@ def sim_study(
     t0 = time.perf_counter()
     pool = [
         spinning_lidar_scene(10000 + s, scene="street", n_scans=pool_scans,
-                             width=414 * image_scale, height=125 * image_scale)
+                             width=414 * image_scale, height=125 * image_scale, lidar=lidar)
         for s in progress(range(n_scenes), "ray-cast streets", total=n_scenes)
     ]
     print(f"  {n_scenes} streets x {pool_scans} stops ray cast in {time.perf_counter() - t0:.0f} s",
@@ -547,6 +549,8 @@ def main() -> int:
     ap.add_argument("--pool-scans", type=int, default=None, help="stops per street (a); 40")
     ap.add_argument("--image-scale", type=int, default=1,
                     help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
+    ap.add_argument("--lidar", default="hdl64e", choices=("hdl64e", "vlp16"),
+                    help="(a): the simulated lidar head")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a method option on top of the defaults (every variant, both studies), "
                          "read as the calibrate command's KEY=VALUE, e.g. "
@@ -594,8 +598,9 @@ def main() -> int:
 
             out["sim"] = sim_study(
                 sim_trials, scans, args.stats.split(","), streets, pool_scans, keep,
-                image_scale=args.image_scale, extra=extra,
+                image_scale=args.image_scale, extra=extra, lidar=args.lidar,
             )
+            out["lidar"] = args.lidar
     out["load_average_end"] = os.getloadavg()[0]
     print(f"load average at end: {out['load_average_end']:.1f}")
     out_path.write_text(json.dumps(out, indent=1))
