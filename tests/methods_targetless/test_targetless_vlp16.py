@@ -1,0 +1,35 @@
+"""mi on a simulated 16-line head (VLP-16: lines 2 deg apart), with and without ring indices."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from camlidar.geometry import se3
+from camlidar.methods.registry import get_method, resolve_config
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+# Three times the per-axis sample std of 40 trials at 10 scans (README, "A 16-line head":
+# rho 1.7, 3.4, 1.9 mm, phi 0.018, 0.006, 0.008 deg; the largest is rho_y / phi_x, the
+# coupled translation-down / pitch ridge).
+BOUND_MM = np.array([5.2, 10.3, 5.8])
+BOUND_DEG = np.array([0.054, 0.018, 0.024])
+
+
+def test_sixteen_lines_with_and_without_rings() -> None:
+    ds = simulate_spinning_lidar(1, scene="street", n_scans=10, width=414, height=125,
+                                 lidar="vlp16")
+    obs = ds.observations
+    # The simulator stores a sweep in firing order, column by column (16 lasers a firing),
+    # so without rings its storage order gives no laser lines: the angular neighbourhoods
+    # take over.
+    no_rings = dataclasses.replace(obs, frames=tuple(
+        dataclasses.replace(f, cloud=dataclasses.replace(f.cloud, ring=None)) for f in obs.frames))
+    m = get_method("mi")
+    for data, grid in ((obs, "ring lines"), (no_rings, "angular grid")):
+        res = m.calibrate(data, resolve_config(m, {}), None)  # from the 5 cm / 2 deg nominal
+        assert str(res.diagnostics["reflectivity_grid"]).startswith(grid)
+        xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
+        assert np.all(np.abs(xi[:3]) * 1000 < BOUND_MM), xi
+        assert np.all(np.abs(np.degrees(xi[3:])) < BOUND_DEG), xi
