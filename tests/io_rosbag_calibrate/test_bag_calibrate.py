@@ -159,6 +159,21 @@ def _fails(tmp_path: Path, bag: Path, capsys: Any, *flags: str, method: str = "m
     return err
 
 
+def test_cloud_fields_chosen_by_name(small_bag: Path, scan_image: Any, capsys: Any,
+                                     tmp_path: Path) -> None:
+    # An Ouster cloud has both intensity and reflectivity: the option picks the field. Here
+    # the bag's ring field read as the reflectivity shows the choice.
+    opts = {"kind": "scan-image", "camera_topic": CAM, "lidar_topic": CLOUD}
+    cloud = scan_image.observations.frames[0].cloud
+    got = read_bag_observations(small_bag, {**opts, "intensity_field": "ring"}).frames[0].cloud
+    assert np.array_equal(got.intensity, cloud.ring.astype(float))
+    none = read_bag_observations(small_bag, {**opts, "ring_field": ""}).frames[0].cloud
+    assert none.ring is None and np.array_equal(none.intensity, cloud.intensity)
+    err = _fails(tmp_path, small_bag, capsys, "--camera-topic", CAM, "--lidar-topic", CLOUD,
+                 "--data-option", "intensity_field=reflectivity")
+    assert "has no field 'reflectivity' for intensity (fields: intensity, ring, x, y, z)" in err
+
+
 def test_missing_topic_names_it_and_lists_available(tmp_path: Path, small_bag: Path,
                                                     capsys: Any) -> None:
     err = _fails(tmp_path, small_bag, capsys, "--camera-topic", CAM, "--lidar-topic", "/points")

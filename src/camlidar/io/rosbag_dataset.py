@@ -62,6 +62,12 @@ method's kind). Options (all strings unless noted):
     for KITTI: ``frames=0:200:10``, ``max_frames=10`` spread over them); without either, at
     most :data:`DEFAULT_MAX_FRAMES` spread over the recording. Only the sweeps and images
     used are decoded.
+``intensity_field``, ``ring_field``
+    scan-image: the PointCloud2 field read as each point's reflectivity and laser ring
+    (default: the first of ``intensity``, ``intensities``, ``reflectivity``, ``i``, and of
+    ``ring``, ``channel``, ``laser_id``, ``line``; ``''``: none). An Ouster cloud carries
+    both ``intensity`` (the signal) and ``reflectivity`` (calibrated): ``intensity_field=
+    reflectivity`` takes the latter.
 ``target``
     target YAML file (lrf-target; a checkerboard target for board-scan).
 ``stamp``
@@ -113,7 +119,8 @@ DEFAULT_TOLERANCE = {"scan-image": 0.05, "motion-lrf": 0.02, "lrf-target": 0.1,
 BAG_KINDS = ("scan-image", "motion-lrf", "lrf-target", "board-scan", "pushbroom-rig")
 _OPTIONS = {"kind", "camera_topic", "lidar_topic", "camera_info_topic", "odometry_topic",
             "sync_tolerance", "target", "stamp", "world_frame", "base_frame", "trajectory",
-            "trajectory_times", "frames", "max_frames", "time_range", "clock_offset"}
+            "trajectory_times", "frames", "max_frames", "time_range", "clock_offset",
+            "intensity_field", "ring_field"}
 # Decoded images a motion-lrf or pushbroom-rig read may hold (those methods use every
 # consecutive frame): a 10-minute 30 Hz 720p recording is 50 GB.
 MAX_DECODED_IMAGE_BYTES = 8 * 2**30
@@ -311,6 +318,16 @@ def _rig_mounting(path: Path, cams: list[tuple[str, Any]], body: str) -> list[An
     return out
 
 
+def _cloud_field(options: Mapping[str, Any], key: str) -> str | None:
+    """Option ``intensity_field`` / ``ring_field``: a PointCloud2 field name, ``""`` for
+    none, or None for the usual names (:func:`rosbag.read_clouds`)."""
+    v = options.get(key)
+    if v is not None and not isinstance(v, str):
+        raise InputFormatError(
+            f"option {key}: expected a PointCloud2 field name ('' for none), got {v!r}")
+    return v
+
+
 def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageObservations:
     kind = "scan-image"
     clock_offset = clock_offset_option(options.get("clock_offset"))
@@ -345,8 +362,12 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
         )
     keep = [usable[i] for i in select_frames(options, len(usable), DEFAULT_MAX_FRAMES)]
     frames_report = frames_note(options, len(keep), len(usable), "sweeps")
+    intensity_field = _cloud_field(options, "intensity_field")
+    ring_field = _cloud_field(options, "ring_field")
     clouds = _decode(path, lidar_topic, [int(report.pairs[k][1]) for k in keep],
-                     lambda idx: rosbag.read_clouds(path, lidar_topic, **rd.sensors, keep=idx))
+                     lambda idx: rosbag.read_clouds(path, lidar_topic, **rd.sensors,
+                                                    intensity_field=intensity_field,
+                                                    ring_field=ring_field, keep=idx))
     clouds_kept = [clouds[int(report.pairs[k][1])] for k in keep]
     shots = [_decoded_images(path, cam_topic, camera, rd,
                              [int(report.pairs[k][0]) for k in keep])]
@@ -618,6 +639,8 @@ _KIND_ONLY = {
     "frames": ("scan-image",),
     "max_frames": ("scan-image",),
     "clock_offset": ("scan-image",),
+    "intensity_field": ("scan-image",),
+    "ring_field": ("scan-image",),
     "target": ("lrf-target", "board-scan"),
     "sync_tolerance": tuple(DEFAULT_TOLERANCE),
 }
