@@ -86,6 +86,7 @@ SNAPSHOT_DEFAULTS: dict[str, Any] = {
 }
 # Ranges of the numeric options above (registry.Method.ranges).
 SNAPSHOT_RANGES: dict[str, str] = {
+    "line_tolerance": "(0, inf)",  # metres; None: from the range noise
     "max_sigma_m": "(0, inf)",
     "max_sigma_deg": "(0, 180]",
 }

@@ -52,7 +52,8 @@ class Method:
         ranges: the interval of every numeric option, in interval notation (``"[0, 1)"``,
             ``"(0, inf)"``, ``"[1, 50]"``): :func:`resolve_config` refuses a value outside
             it before any work, so that a mistyped number is an error naming the option,
-            not a traceback from inside a solver or a silently meaningless run.
+            not a traceback from inside a solver or a silently meaningless run. An option
+            whose default is None (not set) may have one too, for the numbers it takes.
     """
 
     name: str
@@ -71,7 +72,8 @@ class Method:
             if key not in self.defaults:
                 raise ValueError(f"method {self.name!r}: range for unknown option {key!r}")
             default = self.defaults[key]
-            if not in_interval(default, parse_interval(text)):
+            # a None default means "not set"; a value given must then lie in the range
+            if default is not None and not in_interval(default, parse_interval(text)):
                 raise ValueError(f"method {self.name!r}: default {key}={default!r} outside "
                                  f"its range {text}")
 
@@ -166,7 +168,8 @@ def resolve_config(method: Method, given: Mapping[str, Any] | None) -> dict[str,
         if isinstance(value, float) and math.isnan(value):
             # a YAML config's .nan passes the type check and then compares false everywhere
             raise InputFormatError(f"option {key!r} of {method.name!r} is NaN")
-        if key in method.ranges and not in_interval(value, parse_interval(method.ranges[key])):
+        if (key in method.ranges and value is not None
+                and not in_interval(value, parse_interval(method.ranges[key]))):
             raise InputFormatError(
                 f"option {key!r} of {method.name!r}: expected a value in "
                 f"{method.ranges[key]}, got {value!r}")
@@ -202,7 +205,8 @@ def check_ranges(config: Mapping[str, Any], ranges: Mapping[str, str]) -> None:
     """Raise InputFormatError naming the first option of ``config`` outside its range (for
     a config made in code, which :func:`resolve_config` has not seen)."""
     for key, text in ranges.items():
-        if key in config and not in_interval(config[key], parse_interval(text)):
+        if (key in config and config[key] is not None
+                and not in_interval(config[key], parse_interval(text))):
             raise InputFormatError(f"option {key}: expected a value in {text}, got "
                                    f"{config[key]!r}")
 
