@@ -10,6 +10,7 @@ reader keeps at most :data:`DEFAULT_MAX_FRAMES` spread over the recording, and
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Mapping
 from typing import Any
 
@@ -65,7 +66,7 @@ def select_frames(options: Mapping[str, Any], n: int,
     for i in frames:
         if not 0 <= i < n:
             raise InputFormatError(f"option frames: index {i} out of range (0..{n - 1})")
-    twice = sorted({i for i in frames if frames.count(i) > 1})
+    twice = sorted(i for i, c in Counter(frames).items() if c > 1)
     if twice:
         # a repeated frame would count as independent data (twice the votes, and the frame
         # jackknife would leave out one copy of it)
