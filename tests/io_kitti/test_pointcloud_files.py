@@ -187,3 +187,11 @@ def test_scan_image_dataset_round_trip(tmp_path: Path) -> None:
     one = load_dataset(tmp_path / "ds", {"cameras": "1"}).observations
     assert one.rig_frame == "cam1" and np.allclose(one.nominal, T1)
     assert len(obs.laser_views()) == 2
+    # The reflectivity from a named field (an Ouster cloud has intensity and reflectivity),
+    # or none
+    ringed = load_dataset(tmp_path / "ds", {"intensity_field": "ring"}).observations
+    assert np.array_equal(ringed.frames[0].cloud.intensity, cloud.ring.astype(float))
+    assert load_dataset(tmp_path / "ds", {"intensity_field": ""}).observations.frames[
+        0].cloud.intensity is None
+    with pytest.raises(InputFormatError, match="no field 'reflectivity' for the reflectivity"):
+        load_dataset(tmp_path / "ds", {"intensity_field": "reflectivity"})

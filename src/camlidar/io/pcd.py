@@ -95,8 +95,10 @@ def _n_points(h: dict[str, list[str]], p: Path) -> int:
         raise InputFormatError(f"{p}: PCD header lacks a valid POINTS or WIDTH/HEIGHT") from None
 
 
-def read_pcd(path: str | Path, frame: str = "lidar", stamp: float = 0.0) -> PointCloud:
-    """Read a ``.pcd`` file into a :class:`PointCloud` (xyz (N, 3) metres in ``frame``)."""
+def read_pcd(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
+             intensity_field: str | None = None) -> PointCloud:
+    """Read a ``.pcd`` file into a :class:`PointCloud` (xyz (N, 3) metres in ``frame``;
+    ``intensity_field``: the reflectivity's field, ``""`` none, None the first usual one)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -139,7 +141,7 @@ def read_pcd(path: str | Path, frame: str = "lidar", stamp: float = 0.0) -> Poin
             off += nbytes
     else:
         raise InputFormatError(f"{p}: PCD DATA {mode!r} is not ascii, binary or binary_compressed")
-    return _cloud(arr, p, frame, stamp)
+    return _cloud(arr, p, frame, stamp, intensity_field)
 
 
 def _ascii(body: bytes, dt: np.dtype, n: int, p: Path) -> NDArray[np.void]:
@@ -167,5 +169,7 @@ def _ascii(body: bytes, dt: np.dtype, n: int, p: Path) -> NDArray[np.void]:
     return arr
 
 
-def _cloud(arr: Any, p: Path, frame: str, stamp: float) -> PointCloud:
-    return cloud_from_fields(arr, f"{p}: PCD", _INTENSITY, _TIME, frame, stamp)
+def _cloud(arr: Any, p: Path, frame: str, stamp: float,
+           intensity_field: str | None = None) -> PointCloud:
+    return cloud_from_fields(arr, f"{p}: PCD", _INTENSITY, _TIME, frame, stamp,
+                             intensity_field)

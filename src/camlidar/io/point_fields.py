@@ -20,10 +20,12 @@ def cloud_from_fields(
     time_names: Sequence[str],
     frame: str,
     stamp: float,
+    intensity_field: str | None = None,
 ) -> PointCloud:
     """``x, y, z`` (required), the first present of ``intensity_names`` / ``time_names`` and
     ``ring`` of the structured array ``arr`` (N,); points with a non-finite coordinate are
-    dropped. ``what`` names the source in errors (``"file.pcd: PCD"``)."""
+    dropped. ``what`` names the source in errors (``"file.pcd: PCD"``). ``intensity_field``
+    names the reflectivity's field instead (``""``: none)."""
     names = set(arr.dtype.names or ())
     if not {"x", "y", "z"} <= names:
         raise InputFormatError(f"{what} has no x, y, z fields (fields: {sorted(names)})")
@@ -31,7 +33,13 @@ def cloud_from_fields(
     keep = np.all(np.isfinite(xyz), axis=1)
     if not np.any(keep):
         raise InputFormatError(f"{what} holds no finite point")
-    inten = next((arr[k] for k in intensity_names if k in names), None)
+    if intensity_field is not None and intensity_field not in ("", *names):
+        raise InputFormatError(f"{what} has no field {intensity_field!r} for the reflectivity "
+                               f"(fields: {', '.join(sorted(names))})")
+    if intensity_field is not None:
+        inten = arr[intensity_field] if intensity_field else None
+    else:
+        inten = next((arr[k] for k in intensity_names if k in names), None)
     ring = arr["ring"] if "ring" in names else None
     tm = next((arr[k] for k in time_names if k in names), None)
     return PointCloud(

@@ -133,12 +133,20 @@ def _read(
     cams = tuple(camera_from_dict(c) for c in fields["cameras"])
     Ts = tuple(_matrix(T, "T_cam_rig") for T in fields["T_cam_rig"])
     lidar_frame = str(fields.get("lidar_frame", "lidar"))
+    unknown = set(options) - {"frames", "cameras", "intensity_field"}
+    if unknown:
+        raise InputFormatError(f"scan-image reader: unknown option(s) {sorted(unknown)}")
+    intensity_field = options.get("intensity_field")
+    if intensity_field is not None and not isinstance(intensity_field, str):
+        raise InputFormatError("option intensity_field: expected a PCD field name ('' for "
+                               f"none), got {intensity_field!r}")
     frames = []
     for f in fields["frames"]:
         if not isinstance(f, Mapping) or "cloud" not in f or "images" not in f:
             raise InputFormatError(f"{folder}/dataset.yaml: each frame needs cloud and images")
         cloud = read_pcd(
-            folder / str(f["cloud"]), frame=lidar_frame, stamp=float(f.get("stamp", 0.0))
+            folder / str(f["cloud"]), frame=lidar_frame, stamp=float(f.get("stamp", 0.0)),
+            intensity_field=intensity_field,
         )
         imgs = tuple(
             Image(read_image(folder / str(p)), stamp=float(f.get("stamp", 0.0)), frame=c.frame)
@@ -165,12 +173,9 @@ def _read(
         None if nominal is None else _matrix(nominal, "nominal"),
         str(fields.get("nominal_source", "")),
     )
-    if options:
+    if "frames" in options or "cameras" in options:
         from camlidar.io.kitti import parse_index_list
 
-        unknown = set(options) - {"frames", "cameras"}
-        if unknown:
-            raise InputFormatError(f"scan-image reader: unknown option(s) {sorted(unknown)}")
         fi = (
             parse_index_list(options["frames"], len(frames), "frames")
             if "frames" in options
