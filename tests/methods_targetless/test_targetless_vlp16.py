@@ -30,6 +30,28 @@ def test_sixteen_lines_with_and_without_rings() -> None:
     for data, grid in ((obs, "ring lines"), (no_rings, "angular grid")):
         res = m.calibrate(data, resolve_config(m, {}), None)  # from the 5 cm / 2 deg nominal
         assert str(res.diagnostics["reflectivity_grid"]).startswith(grid)
+        # 2 deg between lines is 8.4 px here: the default blur levels are kept
+        assert "blur_levels_px" not in res.diagnostics
+        if grid == "ring lines":
+            assert abs(res.diagnostics["line_spacing_px"] - 8.44) < 0.05
         xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
         assert np.all(np.abs(xi[:3]) * 1000 < BOUND_MM), xi
         assert np.all(np.abs(np.degrees(xi[3:])) < BOUND_DEG), xi
+
+
+def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
+    # 1242 x 375: the lines lie 25 px apart. Bounds: three times the 40-trial sample std at
+    # 10 scans (README: 1.4, 2.2, 1.1 mm / 0.010, 0.004, 0.008 deg), times sqrt(10 / 6).
+    ds = simulate_spinning_lidar(1, scene="street", n_scans=6, width=1242, height=375,
+                                 lidar="vlp16")
+    m = get_method("mi")
+    res = m.calibrate(ds.observations, resolve_config(m, {}), None)
+    assert abs(res.diagnostics["line_spacing_px"] - 25.38) < 0.05
+    assert res.diagnostics["blur_levels_px"] == [4.0, 2.0, 1.0, 0.0]
+    xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
+    assert np.all(np.abs(xi[:3]) * 1000 < [5.4, 8.5, 4.3]), xi
+    assert np.all(np.abs(np.degrees(xi[3:])) < [0.039, 0.016, 0.031]), xi
+    # with the option off the levels stay as given
+    off = m.calibrate(ds.observations, resolve_config(
+        m, {"sparse_lines_blur": False, "global_search": False}), None)
+    assert "blur_levels_px" not in off.diagnostics

@@ -83,10 +83,13 @@ class ContrastGrid:
         kind: ``"ring lines"`` (rows from the ring indices), ``"sweep lines"`` (rows from
             :func:`sweep_lines` of the storage order) or ``"angular grid"``.
         reason: a sentence for a person, set when the angular grid was chosen.
+        line_spacing_rad: the lines' median spacing in elevation, radians, when the rows
+            are laser lines (None otherwise, or when not measured).
     """
 
     kind: str
     reason: str = ""
+    line_spacing_rad: float | None = None
 
 
 def elevation(P: F64) -> F64:
@@ -175,12 +178,12 @@ def line_structure(
                 "then taken as one without laser lines)"
             )
         if _thin_lines(n, dev, spacing):
-            return ContrastGrid(RING_LINES), ring
+            return ContrastGrid(RING_LINES, line_spacing_rad=_finite(spacing)), ring
         return ContrastGrid(ANGULAR_GRID, _spread_reason("ring indices", n, dev, spacing)), ring
     line = sweep_lines(P)
     n, dev, spacing = _line_check(line, el)
     if _thin_lines(n, dev, spacing):
-        return ContrastGrid(SWEEP_LINES), line
+        return ContrastGrid(SWEEP_LINES, line_spacing_rad=_finite(spacing)), line
     if n > MAX_LINES:
         return ContrastGrid(
             ANGULAR_GRID,
@@ -189,6 +192,11 @@ def line_structure(
         ), line
     return ContrastGrid(ANGULAR_GRID, "no ring indices, and " + _spread_reason(
         "the storage order's sweep lines", n, dev, spacing)), line
+
+
+def _finite(v: float) -> float | None:
+    """``v``, or None when it is not finite (one line has no spacing)."""
+    return float(v) if math.isfinite(v) else None
 
 
 def _spread_reason(source: str, n: int, dev: float, spacing: float) -> str:

@@ -191,6 +191,10 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # simulation, 10 scans at 414 x 125, rho_y's std 2.06 -> 1.64 CRLB); on the same frames
     # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
     "ridge_scan": None,
+    # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
+    # apart in the images (a 16-line head on a large image), blur levels of 4 and 2 px
+    # first (README, "A 16-line head")
+    "sparse_lines_blur": True,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
     "estimate_clock_offset": False,
@@ -514,6 +518,24 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
     return out
 
 
+# Laser lines more than this many pixels apart in the images get coarser blur levels first
+# (simulated streets: a 16-line head 8 px apart at 414 x 125 kept every trial with the
+# default levels, 25 px apart at 1242 x 375 lost 3 of 40, 1 of 40 with these added; a
+# 64-line head is 2-6 px apart, real KITTI about 5).
+_SPARSE_LINES_PX = 12.0
+_SPARSE_COARSE_BLUR_PX = (4.0, 2.0)
+
+
+def _line_spacing_px(grids: list[ContrastGrid], cameras: tuple[Any, ...]) -> float | None:
+    """The laser lines' median spacing over the clouds, in pixels of the camera with the
+    longest focal length (None when no cloud's rows are laser lines)."""
+    spacing = [g.line_spacing_rad for g in grids if g.line_spacing_rad is not None]
+    if not spacing:
+        return None
+    fy = max(float(np.asarray(c.K)[1, 1]) for c in cameras)
+    return float(np.median(spacing)) * fy
+
+
 _STATISTICS = ("mi", "chi2", "nid", "edge")
 # Rounds of the final search along the Fisher information's axes (each takes the axes again
 # where the last one ended). On two simulated streets 10 rounds ended where 3 did.
@@ -750,6 +772,21 @@ def calibrate_scan_image(
     grids: list[ContrastGrid] = []
     obs_c = (obs if statistic == "edge"
              else reflectivity_contrast_observations(obs, config, grids, prep_cache))
+    line_px = _line_spacing_px(grids, obs.cameras)
+    if not isinstance(config.get("sparse_lines_blur", False), bool):
+        raise InputFormatError("option sparse_lines_blur: expected true or false, got "
+                               f"{config['sparse_lines_blur']!r}")
+    sparse = (bool(config.get("sparse_lines_blur", False))
+              and line_px is not None and line_px > _SPARSE_LINES_PX
+              and [float(b) for b in config["blur_levels_px"]]
+              == [float(b) for b in HISTOGRAM_DEFAULTS["blur_levels_px"]])
+    if sparse:
+        # Laser lines far apart in the image (a 16-line head on a large image): at the
+        # default blur the statistic has no slope between them, and from a 5 cm / 2 deg
+        # start the search was lost in 3 of 40 simulated trials (README, "A 16-line head");
+        # coarser levels first widen the basin.
+        levels = [*_SPARSE_COARSE_BLUR_PX, *levels]
+        config = {**config, "blur_levels_px": levels}
     pairs = prepare_pairs(
         obs_c,
         T_start,
@@ -1260,6 +1297,9 @@ def calibrate_scan_image(
         "start": start_src,
         # the grid of the reflectivity's local contrast (sweep lines, ring lines, angular)
         "reflectivity_grid": grid_summary(grids) if obs_c is not obs else "none (raw reflectivity)",
+        # the laser lines' spacing in the images, and whether it added coarse blur levels
+        **({"line_spacing_px": round(line_px, 2)} if line_px is not None else {}),
+        **({"blur_levels_px": levels} if sparse else {}),
         # Each global-stage candidate: the stage's statistic and this statistic's score there.
         "global_candidates": [
             {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
