@@ -95,9 +95,15 @@ def test_detection_picks_the_sweep_grid_for_ordered_clouds_only(garage_scan) -> 
     cl, _ = garage_scan
     az = np.arctan2(cl.xyz[:, 1], cl.xyz[:, 0])
     ring_major = np.lexsort((az, cl.ring))
-    assert contrast_grid(cl.xyz, cl.ring) == ContrastGrid(RING_LINES)
+    # the simulated HDL-64E's lines are 0.5 deg apart
+    half_deg = np.radians(0.5)
+    rings = contrast_grid(cl.xyz, cl.ring)
+    assert (rings.kind, rings.reason) == (RING_LINES, "")
+    assert rings.line_spacing_rad is not None and abs(rings.line_spacing_rad - half_deg) < 1e-9
     # stored line after line (KITTI .bin order), no ring: the storage order's sweep lines
-    assert contrast_grid(cl.xyz[ring_major], None) == ContrastGrid(SWEEP_LINES)
+    sweep = contrast_grid(cl.xyz[ring_major], None)
+    assert (sweep.kind, sweep.reason) == (SWEEP_LINES, "")
+    assert sweep.line_spacing_rad is not None and abs(sweep.line_spacing_rad - half_deg) < 1e-9
     # shuffled: thousands of "lines"
     p = np.random.default_rng(0).permutation(len(cl))
     g = contrast_grid(cl.xyz[p], None)
