@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -10,7 +10,25 @@ import numpy as np
 from camlidar.data.sensors import PointCloud
 from camlidar.errors import InputFormatError
 
-__all__ = ["cloud_from_fields"]
+__all__ = ["cloud_from_fields", "field_name_option", "pick_field"]
+
+
+def pick_field(names: set[str], candidates: Sequence[str], override: str | None) -> str | None:
+    """The field to read: ``override`` when given (``""``: none), else the first of
+    ``candidates`` among ``names`` (None when there is none)."""
+    if override is not None:
+        return override or None
+    return next((c for c in candidates if c in names), None)
+
+
+def field_name_option(options: Mapping[str, Any], key: str, what: str) -> str | None:
+    """Reader option ``key`` naming a field of ``what`` (``"PCD"``, ``"PointCloud2"``):
+    the name, ``""`` for none, or None when not given. Raises InputFormatError."""
+    v = options.get(key)
+    if v is not None and not isinstance(v, str):
+        raise InputFormatError(
+            f"option {key}: expected a {what} field name ('' for none), got {v!r}")
+    return v
 
 
 def cloud_from_fields(
@@ -33,13 +51,11 @@ def cloud_from_fields(
     keep = np.all(np.isfinite(xyz), axis=1)
     if not np.any(keep):
         raise InputFormatError(f"{what} holds no finite point")
-    if intensity_field is not None and intensity_field not in ("", *names):
-        raise InputFormatError(f"{what} has no field {intensity_field!r} for the reflectivity "
+    field = pick_field(names, intensity_names, intensity_field)
+    if field is not None and field not in names:
+        raise InputFormatError(f"{what} has no field {field!r} for the reflectivity "
                                f"(fields: {', '.join(sorted(names))})")
-    if intensity_field is not None:
-        inten = arr[intensity_field] if intensity_field else None
-    else:
-        inten = next((arr[k] for k in intensity_names if k in names), None)
+    inten = arr[field] if field is not None else None
     ring = arr["ring"] if "ring" in names else None
     tm = next((arr[k] for k in time_names if k in names), None)
     return PointCloud(

@@ -43,6 +43,7 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
+from camlidar.io.point_fields import pick_field
 
 __all__ = [
     "BagTopic",
@@ -423,12 +424,6 @@ def _point_times(
     return out
 
 
-def _pick(names: set[str], candidates: Sequence[str], override: str | None) -> str | None:
-    if override is not None:
-        return override or None
-    return next((c for c in candidates if c in names), None)
-
-
 def _point_cloud(
     msg: Any, topic: str, stamp: float, frame: str, point_time: PointTime,
     fields: Mapping[str, str | None],
@@ -441,9 +436,9 @@ def _point_cloud(
                 f"topic {topic!r}: PointCloud2 has no field {axis!r} (fields: {have})"
             )
     chosen = {
-        "intensity": _pick(names, INTENSITY_FIELDS, fields.get("intensity")),
-        "ring": _pick(names, RING_FIELDS, fields.get("ring")),
-        "time": _pick(names, TIME_FIELDS, fields.get("time")),
+        "intensity": pick_field(names, INTENSITY_FIELDS, fields.get("intensity")),
+        "ring": pick_field(names, RING_FIELDS, fields.get("ring")),
+        "time": pick_field(names, TIME_FIELDS, fields.get("time")),
     }
     for role, name in chosen.items():
         if name is not None and name not in names:

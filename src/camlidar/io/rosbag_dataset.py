@@ -106,6 +106,7 @@ from camlidar.errors import CalibrationError, InputFormatError, InsufficientData
 from camlidar.io import rosbag
 from camlidar.io.dataset import ANY_KIND, ForeignFormat, register_foreign_format
 from camlidar.io.frame_selection import DEFAULT_MAX_FRAMES, frames_note, select_frames
+from camlidar.io.point_fields import field_name_option
 
 __all__ = ["BAG_KINDS", "DEFAULT_MAX_FRAMES", "DEFAULT_TOLERANCE", "is_bag",
            "read_bag_observations"]
@@ -318,16 +319,6 @@ def _rig_mounting(path: Path, cams: list[tuple[str, Any]], body: str) -> list[An
     return out
 
 
-def _cloud_field(options: Mapping[str, Any], key: str) -> str | None:
-    """Option ``intensity_field`` / ``ring_field``: a PointCloud2 field name, ``""`` for
-    none, or None for the usual names (:func:`rosbag.read_clouds`)."""
-    v = options.get(key)
-    if v is not None and not isinstance(v, str):
-        raise InputFormatError(
-            f"option {key}: expected a PointCloud2 field name ('' for none), got {v!r}")
-    return v
-
-
 def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageObservations:
     kind = "scan-image"
     clock_offset = clock_offset_option(options.get("clock_offset"))
@@ -362,8 +353,8 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
         )
     keep = [usable[i] for i in select_frames(options, len(usable), DEFAULT_MAX_FRAMES)]
     frames_report = frames_note(options, len(keep), len(usable), "sweeps")
-    intensity_field = _cloud_field(options, "intensity_field")
-    ring_field = _cloud_field(options, "ring_field")
+    intensity_field = field_name_option(options, "intensity_field", "PointCloud2")
+    ring_field = field_name_option(options, "ring_field", "PointCloud2")
     clouds = _decode(path, lidar_topic, [int(report.pairs[k][1]) for k in keep],
                      lambda idx: rosbag.read_clouds(path, lidar_topic, **rd.sensors,
                                                     intensity_field=intensity_field,

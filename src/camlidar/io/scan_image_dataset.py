@@ -32,6 +32,7 @@ from camlidar.io.atomic import write_atomic
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
 from camlidar.io.pcd import read_pcd
+from camlidar.io.point_fields import field_name_option
 
 __all__ = ["write_pcd_binary"]
 
@@ -136,10 +137,7 @@ def _read(
     unknown = set(options) - {"frames", "cameras", "intensity_field"}
     if unknown:
         raise InputFormatError(f"scan-image reader: unknown option(s) {sorted(unknown)}")
-    intensity_field = options.get("intensity_field")
-    if intensity_field is not None and not isinstance(intensity_field, str):
-        raise InputFormatError("option intensity_field: expected a PCD field name ('' for "
-                               f"none), got {intensity_field!r}")
+    intensity_field = field_name_option(options, "intensity_field", "PCD")
     frames = []
     for f in fields["frames"]:
         if not isinstance(f, Mapping) or "cloud" not in f or "images" not in f:
