@@ -709,15 +709,12 @@ def calibrate_scan_image(
         prep_cache = PrepCache()
     t0 = time.perf_counter()
     obs = selected_frames(obs, config)
+    check_ranges(config, RANGES)  # resolve_config's check, for a config made in code
     option_int(config, "bins", 2, 256)
     restarts = option_int(config, "restarts", 0, 50)
     coarse_restarts = option_int(config, "coarse_restarts", 0, 50)
     max_iter = option_int(config, "max_iterations", 1, 10000)
     final_step = float(config.get("final_step", 0.0))
-    if not 0.0 <= final_step <= 0.5:
-        raise InputFormatError(
-            f"option final_step: expected 0 (off) .. 0.5 (scaled units), got {final_step!r}"
-        )
     frame_jackknife = config.get("frame_jackknife", False)
     if not isinstance(frame_jackknife, bool):
         raise InputFormatError(
@@ -729,13 +726,7 @@ def calibrate_scan_image(
             f"the data has {len(obs.frames)}"
         )
     unc = _init_uncertainty(config)
-    min_overlap = config.get("min_overlap", 0.0)
-    if (isinstance(min_overlap, bool) or not isinstance(min_overlap, (int, float))
-            or not 0.0 <= float(min_overlap) < 1.0):
-        raise InputFormatError(
-            "option min_overlap: expected a fraction 0 (off) .. below 1 of the initial "
-            f"guess's votes, got {min_overlap!r}"
-        )
+    min_overlap = float(config.get("min_overlap", 0.0))
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
     if any(not 0 <= b <= 100 for b in levels):
         # (a Gaussian of millions of pixels exhausts the memory)
@@ -744,19 +735,9 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option optimizer: 'bb', 'nelder-mead' or 'none', got {config['optimizer']!r}"
         )
-    if not float(config.get("contrast_px", 0.0)) >= 0:
-        raise InputFormatError(
-            f"option contrast_px: expected >= 0 (0 = plain grey), got {config['contrast_px']!r}"
-        )
-    check_ranges(config, RANGES)  # resolve_config's check, for a config made in code
     seed = option_int(config, "seed", 0)
     estimate_clock = _estimate_option(config, "estimate_clock_offset", statistic)
-    clock_bound = config.get("clock_offset_bound_s", 0.05)
-    if (isinstance(clock_bound, bool) or not isinstance(clock_bound, (int, float))
-            or not 0.0 < float(clock_bound) <= 1.0):
-        raise InputFormatError(
-            f"option clock_offset_bound_s: expected 0 < seconds <= 1, got {clock_bound!r}"
-        )
+    clock_bound = float(config.get("clock_offset_bound_s", 0.05))
     readout = readout_option(config.get("rolling_shutter_s", 0.0))
     estimate_readout = _estimate_option(config, "estimate_rolling_shutter", statistic)
     if estimate_readout and readout > 0.0:
@@ -826,8 +807,6 @@ def calibrate_scan_image(
 
     max_m = float(config["max_offset_m"])
     max_rad = float(np.radians(float(config["max_offset_deg"])))
-    if not (max_m > 0 and max_rad > 0):
-        raise InputFormatError("options max_offset_m and max_offset_deg must be positive")
     information_polish = config.get("information_polish", False)
     if not isinstance(information_polish, bool):
         raise InputFormatError(
@@ -1235,8 +1214,6 @@ def calibrate_scan_image(
     clock_sigma = clock_sigma0 = readout_sigma = readout_sigma0 = float("nan")
     crlb_note = ""
     block_px = float(config.get("covariance_block_px", 64.0))
-    if not block_px >= 1.0:
-        raise InputFormatError(f"option covariance_block_px: expected >= 1, got {block_px!r}")
     if config["covariance"]:
         try:
             hc = (
