@@ -40,17 +40,18 @@ def test_sixteen_lines_with_and_without_rings() -> None:
 
 
 def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
-    # 1242 x 375: the lines lie 25 px apart. Bounds: three times the 40-trial sample std at
-    # 10 scans (README: 1.4, 2.2, 1.1 mm / 0.010, 0.004, 0.008 deg), times sqrt(10 / 6).
+    # 1242 x 375: the lines lie 25 px apart, so the search starts with blur levels of a
+    # third and a sixth of that. Bounds: three times the 40-trial sample std at 10 scans
+    # (README: 1.6, 3.0, 1.2 mm / 0.013, 0.005, 0.007 deg), times sqrt(10 / 6).
     ds = simulate_spinning_lidar(1, scene="street", n_scans=6, width=1242, height=375,
                                  lidar="vlp16")
     m = get_method("mi")
     res = m.calibrate(ds.observations, resolve_config(m, {}), None)
     assert abs(res.diagnostics["line_spacing_px"] - 25.38) < 0.05
-    assert res.diagnostics["blur_levels_px"] == [4.0, 2.0, 1.0, 0.0]
+    assert res.diagnostics["blur_levels_px"] == [8.5, 4.2, 1.0, 0.0]
     xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
-    assert np.all(np.abs(xi[:3]) * 1000 < [5.4, 8.5, 4.3]), xi
-    assert np.all(np.abs(np.degrees(xi[3:])) < [0.039, 0.016, 0.031]), xi
+    assert np.all(np.abs(xi[:3]) * 1000 < [6.4, 11.6, 4.7]), xi
+    assert np.all(np.abs(np.degrees(xi[3:])) < [0.050, 0.019, 0.027]), xi
     # with the option off the levels stay as given
     off = m.calibrate(ds.observations, resolve_config(
         m, {"sparse_lines_blur": False, "global_search": False}), None)

@@ -192,8 +192,8 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
     "ridge_scan": None,
     # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
-    # apart in the images (a 16-line head on a large image), blur levels of 4 and 2 px
-    # first (README, "A 16-line head")
+    # apart in the images (a 16-line head on a large image), blur levels of a third and a
+    # sixth of their spacing first (README, "A 16-line head")
     "sparse_lines_blur": True,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
@@ -518,12 +518,13 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
     return out
 
 
-# Laser lines more than this many pixels apart in the images get coarser blur levels first
-# (simulated streets: a 16-line head 8 px apart at 414 x 125 kept every trial with the
-# default levels, 25 px apart at 1242 x 375 lost 3 of 40, 1 of 40 with these added; a
-# 64-line head is 2-6 px apart, real KITTI about 5).
+# Laser lines more than this many pixels apart in the images get coarser blur levels first,
+# these fractions of the spacing (simulated streets: a 16-line head 8 px apart at 414 x 125
+# kept every trial with the default levels; 25 px apart at 1242 x 375 it lost 3 of 40, 1 of
+# 40 with 4 and 2 px added, none with 8 and 4 px; a 64-line head is 2-6 px apart, real
+# KITTI about 5).
 _SPARSE_LINES_PX = 12.0
-_SPARSE_COARSE_BLUR_PX = (4.0, 2.0)
+_SPARSE_COARSE_BLUR_FRACTIONS = (1.0 / 3.0, 1.0 / 6.0)
 
 
 def _line_spacing_px(grids: list[ContrastGrid], cameras: tuple[Any, ...]) -> float | None:
@@ -764,9 +765,12 @@ def calibrate_scan_image(
     if sparse:
         # Laser lines far apart in the image (a 16-line head on a large image): at the
         # default blur the statistic has no slope between them, and from a 5 cm / 2 deg
-        # start the search was lost in 3 of 40 simulated trials (README, "A 16-line head");
-        # coarser levels first widen the basin.
-        levels = [*_SPARSE_COARSE_BLUR_PX, *levels]
+        # start the search was lost in 3 of 40 simulated trials (README, "A 16-line head").
+        # Coarser levels first widen the basin; they scale with the gap they must bridge
+        # (a 2 deg start error on 2 deg lines is a whole line; 4 px first still lost 1 of 40
+        # at 25 px, a third of the spacing none). Rounded to 0.1 px for readable diagnostics.
+        assert line_px is not None
+        levels = [*(round(line_px * f, 1) for f in _SPARSE_COARSE_BLUR_FRACTIONS), *levels]
         config = {**config, "blur_levels_px": levels}
     pairs = prepare_pairs(
         obs_c,
