@@ -94,3 +94,25 @@ def test_overlay_of_a_swathe_uses_the_drawn_extrinsic(tmp_path: Path) -> None:
     img = cv2.imread(str(png))
     spread = img.max(axis=2).astype(int) - img.min(axis=2).astype(int)
     assert int((spread > 60).sum()) > 50
+
+
+def test_overlay_writes_the_format_its_file_name_names(tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    data = tmp_path / "data"
+    assert main(["simulate", "motion-lrf", "--seed", "3", "--out", str(data), "--steps",
+                 "4"]) == 0
+    truth = str(data / "truth.yaml")
+    # each file starts with its format's signature (it was PNG whatever the name said)
+    for name, magic in (("o.png", b"\x89PNG"), ("o.JPG", b"\xff\xd8\xff"), ("o.bmp", b"BM"),
+                        ("o.tiff", b"II*\x00")):
+        assert main(["overlay", truth, str(data), "-o", str(tmp_path / name)]) == 0
+        assert (tmp_path / name).read_bytes()[:len(magic)] == magic, name
+        assert cv2.imread(str(tmp_path / name)) is not None
+    capsys.readouterr()
+    # a name whose format is not written is refused before the work, nothing is written
+    for name in ("o.gif", "overlay"):
+        assert main(["overlay", truth, str(data), "-o", str(tmp_path / name)]) == 1
+        err = capsys.readouterr().err.strip()
+        assert "expected an image file name ending in .png" in err, err
+        assert len(err.splitlines()) == 1
+        assert not (tmp_path / name).exists()

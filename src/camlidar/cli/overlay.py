@@ -1,4 +1,4 @@
-"""``camlidar overlay RESULT DATA -o PNG``: laser points projected into the image."""
+"""``camlidar overlay RESULT DATA -o IMAGE``: laser points projected into the image."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from camlidar.cli.options import add_bag_arguments
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("result", help="result file (YAML) whose extrinsic is drawn")
     p.add_argument("data", help="dataset folder or supported layout")
-    p.add_argument("-o", "--output", required=True, help="PNG file to write")
+    p.add_argument("-o", "--output", required=True,
+                   help="image file to write, in the format its name ends in: .png, .jpg, "
+                   ".jpeg, .bmp, .tif or .tiff")
     p.add_argument("--view", type=int, default=0, help="which image of the dataset (default 0)")
     add_bag_arguments(p)
 
@@ -22,9 +24,10 @@ def run(args: argparse.Namespace) -> int:
     from camlidar.io.atomic import check_output_path
     from camlidar.io.calibration_file import load_result
     from camlidar.io.dataset import load_dataset
-    from camlidar.io.image_file import write_png
+    from camlidar.io.image_file import check_image_suffix, write_image
 
     check_output_path(args.output)
+    check_image_suffix(args.output)
     result = load_result(args.result)
     ds = load_dataset(args.data, data_options(args, method_kind(result.method)))
     print_read_notes(ds.observations)
@@ -33,6 +36,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputFormatError(f"--view {args.view}: the dataset has {len(views)} views")
     view = views[args.view]
     T = result.get(view.image.frame, view.sensor_frame).T
-    write_png(args.output, draw_overlay(view, T), bgr=True)
+    write_image(args.output, draw_overlay(view, T), bgr=True)
     print(f"wrote {args.output} ({view.label or 'view ' + str(args.view)})")
     return 0

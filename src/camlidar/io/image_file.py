@@ -11,7 +11,10 @@ from numpy.typing import NDArray
 from camlidar.errors import InputFormatError
 from camlidar.io.atomic import write_atomic
 
-__all__ = ["read_image", "write_png"]
+__all__ = ["IMAGE_SUFFIXES", "check_image_suffix", "read_image", "write_image", "write_png"]
+
+# The image formats ``write_image`` writes, by file-name suffix (OpenCV's encoders).
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def read_image(path: str | Path, grey: bool = False) -> NDArray[np.uint8]:
@@ -30,14 +33,39 @@ def read_image(path: str | Path, grey: bool = False) -> NDArray[np.uint8]:
     return np.ascontiguousarray(img)
 
 
+def check_image_suffix(path: str | Path) -> str:
+    """The lower-case suffix of an image file name ``write_image`` can write
+    (``IMAGE_SUFFIXES``); InputFormatError for any other, before any work is done."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in IMAGE_SUFFIXES:
+        raise InputFormatError(
+            f"{path}: expected an image file name ending in {', '.join(IMAGE_SUFFIXES)}"
+            + (f", got {Path(path).suffix!r}" if suffix else "")
+        )
+    return suffix
+
+
+def write_image(path: str | Path, pixels: NDArray[np.generic], bgr: bool = False) -> Path:
+    """Write (H, W) grey or (H, W, 3) uint8 pixels (RGB unless ``bgr``) atomically, in the
+    format the file name's suffix names (``IMAGE_SUFFIXES``; float pixels in [0, 1] are
+    scaled to uint8)."""
+    return _write_encoded(path, pixels, bgr, check_image_suffix(path))
+
+
 def write_png(path: str | Path, pixels: NDArray[np.generic], bgr: bool = False) -> Path:
-    """Write (H, W) grey or (H, W, 3) uint8 pixels (RGB unless ``bgr``) atomically as PNG."""
+    """``write_image`` as PNG, whatever the file name's suffix (datasets name their own
+    files)."""
+    return _write_encoded(path, pixels, bgr, ".png")
+
+
+def _write_encoded(path: str | Path, pixels: NDArray[np.generic], bgr: bool,
+                   suffix: str) -> Path:
     a = np.asarray(pixels)
     if a.dtype != np.uint8:
         a = np.clip(np.asarray(a, dtype=np.float64) * 255.0 + 0.5, 0, 255).astype(np.uint8)
     if a.ndim == 3 and not bgr:
         a = cv2.cvtColor(a, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(".png", a)
+    ok, buf = cv2.imencode(suffix, a)
     if not ok:
-        raise InputFormatError(f"{path}: could not encode PNG")
+        raise InputFormatError(f"{path}: could not encode the image as {suffix}")
     return write_atomic(path, lambda fh: fh.write(buf.tobytes()))
