@@ -163,3 +163,16 @@ def test_stops_on_time_limit(sim):
     assert r.diagnostics["iterations"] == 1
     assert r.diagnostics["stop_reason"] == "time_limit"
     assert r.diagnostics["converged"] is False
+
+
+def test_config_made_in_code_gets_the_declared_ranges(sim):
+    # resolve_config refuses these from the CLI; a config built in code went past it, and
+    # bins=300 wrapped the brightest beams round to bin 0
+    cfg = _config()
+    with pytest.raises(InputFormatError, match=r"option bins: expected a value in \[2, 256\]"):
+        calibrate_pushbroom(sim.observations, {**cfg, "bins": 300})
+    with pytest.raises(InputFormatError, match=r"option omega: expected a value in \(0, 1\]"):
+        calibrate_pushbroom(sim.observations, {**cfg, "omega": 0.0})
+    # in the range but not a whole number
+    with pytest.raises(InputFormatError, match=r"option bins: expected an integer in \[2, 256\]"):
+        calibrate_pushbroom(sim.observations, {**cfg, "bins": 64.5})

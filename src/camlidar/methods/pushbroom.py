@@ -49,7 +49,7 @@ from camlidar.data.pushbroom import PushbroomObservations
 from camlidar.data.result import CalibrationResult
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
-from camlidar.methods.registry import Method, option_int, register
+from camlidar.methods.registry import Method, check_ranges, option_int, register
 from camlidar.optim.pushbroom_alt import (
     JointTask,
     LowerTask,
@@ -99,8 +99,8 @@ DEFAULTS: dict[str, Any] = {
     "covariance": True,
     "nid_floor": 1e-4,
 }
-# The numeric options' ranges (registry.Method.ranges), refused before any work. The
-# integer bounds are those option_int checks again where the options are read.
+# The numeric options' ranges (registry.Method.ranges), refused before any work (and by
+# option_int where the integer ones are read, for a config made in code).
 RANGES: dict[str, str] = {
     "workers": "[1, inf)",
     # 0 stops after the first iteration; inf: no limit
@@ -312,14 +312,14 @@ def camera_costs(obs: PushbroomObservations, config: Mapping[str, Any],
         build_swathe_cost(
             obs, c, T_cam_lrf[c],
             distance_range=(float(config["swathe_from_m"]), float(config["swathe_to_m"])),
-            image_stride=option_int(config, "image_stride", 1),
-            max_images=option_int(config, "max_images", 1),
-            bins=option_int(config, "bins", 2),
+            image_stride=option_int(config, "image_stride", RANGES),
+            max_images=option_int(config, "max_images", RANGES),
+            bins=option_int(config, "bins", RANGES),
             blur_px=float(config["blur_px"]),
             border_deg=float(config["border_deg"]),
             intensity_correction=str(config["intensity_correction"]),
             visibility=bool(config["visibility"]),
-            max_points_per_image=option_int(config, "max_points_per_image", 200),
+            max_points_per_image=option_int(config, "max_points_per_image", RANGES),
         )
         for c in range(len(obs.camera_frames))
     ]
@@ -339,6 +339,7 @@ def calibrate_pushbroom(
         raise InputFormatError(
             f"pushbroom: expects push-broom observations, got {type(obs).__name__}"
         )
+    check_ranges(config, RANGES)  # resolve_config's check, for a config made in code
     t0 = time.perf_counter()
     mode = str(config["mode"])
     if mode not in MODES:
@@ -350,13 +351,14 @@ def calibrate_pushbroom(
     T_start = [T @ T_start0 for T in T_p0]
     data = camera_costs(obs, config, T_start)
     opts = NMOptions(float(config["simplex_cm"]) / 100, float(np.radians(config["simplex_deg"])),
-                     0.01, option_int(config, "nm_evals", 10), option_int(config, "nm_restarts", 0),
-                     option_int(config, "restart_evals", 10))
+                     0.01, option_int(config, "nm_evals", RANGES),
+                     option_int(config, "nm_restarts", RANGES),
+                     option_int(config, "restart_evals", RANGES))
     statistic = "mi" if mode == "mi" else "nid"
     diag: dict[str, Any] = {"mode": mode, "start": src, "images": [d.n_images for d in data]}
     spec = str(config["executor"])
     ctx = contextlib.nullcontext(executor) if executor is not None else make_executor(
-        spec, option_int(config, "workers", 1))
+        spec, option_int(config, "workers", RANGES))
     with ctx as ex:
         if mode == "alt":
             rig_cov = []
@@ -370,7 +372,8 @@ def calibrate_pushbroom(
             res = alternating_optimisation(
                 data, T_start, [se3.inverse(T) for T in T_p0], rig_cov, statistic,
                 sigma_t=float(config["sigma_t_m"]), sigma_phi=float(config["sigma_phi_rad"]),
-                omega=float(config["omega"]), max_iterations=option_int(config, "iterations", 1),
+                omega=float(config["omega"]),
+                max_iterations=option_int(config, "iterations", RANGES),
                 tol_m=float(config["tol_mm"]) / 1000, tol_rad=np.radians(float(config["tol_deg"])),
                 time_limit_s=float(config["time_limit_s"]), options=opts, executor=ex,
             )

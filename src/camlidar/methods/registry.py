@@ -211,13 +211,14 @@ def check_ranges(config: Mapping[str, Any], ranges: Mapping[str, str]) -> None:
                                    f"{config[key]!r}")
 
 
-def option_int(config: Mapping[str, Any], key: str, lo: int, hi: int | None = None) -> int:
-    """``config[key]`` checked to be an integer (not a bool) in ``[lo, hi]`` (``hi`` None: no
-    upper limit); raises InputFormatError naming the option otherwise."""
+def option_int(config: Mapping[str, Any], key: str, ranges: Mapping[str, str]) -> int:
+    """``config[key]`` checked to be an integer (not a bool) in its declared range
+    ``ranges[key]`` (a method's ``ranges``, the one place its bounds are written); raises
+    InputFormatError naming the option otherwise."""
     v = config[key]
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo or (hi is not None and v > hi):
-        want = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-        raise InputFormatError(f"option {key}: expected an integer {want}, got {v!r}")
+    if (isinstance(v, bool) or not isinstance(v, int)
+            or not in_interval(v, parse_interval(ranges[key]))):
+        raise InputFormatError(f"option {key}: expected an integer in {ranges[key]}, got {v!r}")
     return int(v)
 
 

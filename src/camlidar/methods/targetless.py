@@ -711,10 +711,10 @@ def calibrate_scan_image(
     t0 = time.perf_counter()
     obs = selected_frames(obs, config)
     check_ranges(config, RANGES)  # resolve_config's check, for a config made in code
-    option_int(config, "bins", 2, 256)
-    restarts = option_int(config, "restarts", 0, 50)
-    coarse_restarts = option_int(config, "coarse_restarts", 0, 50)
-    max_iter = option_int(config, "max_iterations", 1, 10000)
+    option_int(config, "bins", RANGES)
+    restarts = option_int(config, "restarts", RANGES)
+    coarse_restarts = option_int(config, "coarse_restarts", RANGES)
+    max_iter = option_int(config, "max_iterations", RANGES)
     final_step = float(config.get("final_step", 0.0))
     frame_jackknife = config.get("frame_jackknife", False)
     if not isinstance(frame_jackknife, bool):
@@ -736,7 +736,7 @@ def calibrate_scan_image(
         raise InputFormatError(
             f"option optimizer: 'bb', 'nelder-mead' or 'none', got {config['optimizer']!r}"
         )
-    seed = option_int(config, "seed", 0)
+    seed = option_int(config, "seed", RANGES)
     estimate_clock = _estimate_option(config, "estimate_clock_offset", statistic)
     clock_bound = float(config.get("clock_offset_bound_s", 0.05))
     readout = readout_option(config.get("rolling_shutter_s", 0.0))
