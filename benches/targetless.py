@@ -437,8 +437,9 @@ def sim_study(
     The images are 414x125 pixels times ``image_scale`` over the same field of view (3:
     KITTI's 1242x375); the method keeps its defaults, so ``contrast_px`` stays 6 pixels, a
     third of the angle at scale 3, as on KITTI. ``extra``: method options set on top of the
-    defaults. ``lidar``: the simulated head (``hdl64e``, or ``vlp16``: 16 lines 2 deg apart,
-    0.2 deg azimuth steps, 3 cm range noise; the same streets).
+    defaults. ``lidar``: the simulated head (``hdl64e``; ``hdl32e``: 32 lines 4/3 deg apart;
+    or ``vlp16``: 16 lines 2 deg apart, 0.2 deg azimuth steps, 3 cm range noise; the same
+    streets).
 
     NEES = e^T C^-1 e with C the reported covariance (the CRLB of independent votes times
     the inflation tau); 6 expected, 95 % of trials below 12.59 when C is honest.
@@ -549,7 +550,7 @@ def main() -> int:
     ap.add_argument("--pool-scans", type=int, default=None, help="stops per street (a); 40")
     ap.add_argument("--image-scale", type=int, default=1,
                     help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
-    ap.add_argument("--lidar", default="hdl64e", choices=("hdl64e", "vlp16"),
+    ap.add_argument("--lidar", default="hdl64e", choices=("hdl64e", "hdl32e", "vlp16"),
                     help="(a): the simulated lidar head")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a method option on top of the defaults (every variant, both studies), "

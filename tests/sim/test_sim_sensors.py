@@ -159,6 +159,18 @@ def test_spinning_lidar_rings_times_and_response() -> None:
         SpinningLidarModel(np.array([0.0]), 10, reflectivity_response="cubic")
 
 
+def test_named_heads() -> None:
+    for name, rings, spacing in (("hdl64e", 64, None), ("hdl32e", 32, 4.0 / 3.0),
+                                 ("vlp16", 16, 2.0)):
+        m = SpinningLidarModel.named(name)
+        assert m.n_rings == rings
+        if spacing is not None:  # evenly spaced lines (the 64-line head has two blocks)
+            np.testing.assert_allclose(np.diff(m.elevations_deg), spacing, atol=1e-3)
+    assert SpinningLidarModel.named("hdl32e").elevations_deg[[0, -1]].tolist() == [-30.67, 10.67]
+    with pytest.raises(InputFormatError, match="lidar: one of hdl64e, hdl32e, vlp16"):
+        SpinningLidarModel.named("os1")
+
+
 def test_pushbroom_beams_use_their_own_pose() -> None:
     # Driving at 10 m/s straight at a wall 20 m ahead; the LRF looks forward, scan plane level.
     stamps = np.linspace(0.0, 1.0, 11)

@@ -280,7 +280,7 @@ register_scenario(
         "ground and a wall behind (checkerboard-3d)",
         options=(
             Option("n_views", int, 15, "number of board poses"),
-            Option("lidar", str, "hdl64e", "hdl64e or vlp16"),
+            Option("lidar", str, "hdl64e", "hdl64e, hdl32e or vlp16"),
             Option("width", int, 621, "image width in pixels"),
             Option("height", int, 188, "image height in pixels"),
             Option("range_noise", float, 0.02, "lidar range noise, metres (1-sigma)"),

@@ -28,6 +28,7 @@ from camlidar.sim.raycast import raycast
 from camlidar.sim.scene import Scene
 
 __all__ = [
+    "HEADS",
     "RESPONSES",
     "LrfModel",
     "SpinningLidarModel",
@@ -37,6 +38,9 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+
+# The spinning heads SpinningLidarModel.named knows (the simulators' ``lidar`` option).
+HEADS = ("hdl64e", "hdl32e", "vlp16")
 
 
 def linear_response(x: Array) -> Array:
@@ -244,13 +248,24 @@ class SpinningLidarModel:
         return cls(**args)  # type: ignore[arg-type]
 
     @classmethod
+    def hdl32e(cls, **overrides: object) -> SpinningLidarModel:
+        """Velodyne HDL-32E: 32 rings -30.67 .. +10.67 deg every 4/3 deg, 2170 azimuths,
+        10 Hz, 100 m."""
+        args: dict[str, object] = {"elevations_deg": np.linspace(-30.67, 10.67, 32),
+                                   "n_azimuth": 2170, "range_sigma": 0.02, "max_range": 100.0}
+        args.update(overrides)
+        return cls(**args)  # type: ignore[arg-type]
+
+    @classmethod
     def named(cls, name: str, **overrides: object) -> SpinningLidarModel:
-        """The model called ``name`` (``"hdl64e"`` or ``"vlp16"``) with ``overrides``."""
+        """The model called ``name`` (one of ``HEADS``) with ``overrides``."""
         if name == "hdl64e":
             return cls.hdl64e(**overrides)
+        if name == "hdl32e":
+            return cls.hdl32e(**overrides)
         if name == "vlp16":
             return cls.vlp16(**overrides)
-        raise InputFormatError(f"lidar: 'hdl64e' or 'vlp16', got {name!r}")
+        raise InputFormatError(f"lidar: one of {', '.join(HEADS)}, got {name!r}")
 
     @property
     def n_rings(self) -> int:

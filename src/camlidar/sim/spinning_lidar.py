@@ -504,7 +504,7 @@ register_scenario(
             Option("scene", str, "street", "street (KITTI-like) or garage (near walls)"),
             Option("n_scans", int, 10, "number of scan-image pairs"),
             Option("cameras", int, 1, "1 or 2 (stereo rig with known baseline)"),
-            Option("lidar", str, "hdl64e", "hdl64e or vlp16"),
+            Option("lidar", str, "hdl64e", "hdl64e, hdl32e or vlp16"),
             Option("width", int, 621, "image width in pixels"),
             Option("height", int, 188, "image height in pixels"),
             Option("init_error_cm", float, 5.0, "nominal extrinsic translation error"),
