@@ -8,6 +8,7 @@ import numpy as np
 
 from camlidar.geometry import se3
 from camlidar.methods.registry import get_method, resolve_config
+from camlidar.methods.targetless import sparse_lines_levels
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 # Three times the per-axis sample std of 40 trials at 10 scans (README, "A 16-line head":
@@ -56,3 +57,10 @@ def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
     off = m.calibrate(ds.observations, resolve_config(
         m, {"sparse_lines_blur": False, "global_search": False}), None)
     assert "blur_levels_px" not in off.diagnostics
+
+
+def test_sparse_lines_levels_scale_with_the_spacing() -> None:
+    assert sparse_lines_levels(25.38) == [8.5, 4.2]  # VLP-16 at 1242 x 375
+    assert sparse_lines_levels(16.92) == [5.6, 2.8]  # HDL-32E at 1242 x 375
+    # a long lens on a sparse head: no level above the largest blur a user may set
+    assert sparse_lines_levels(900.0) == [100.0, 100.0]

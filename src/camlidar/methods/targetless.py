@@ -524,7 +524,16 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
 # 40 with 4 and 2 px added, none with 8 and 4 px; a 64-line head is 2-6 px apart, real
 # KITTI about 5).
 _SPARSE_LINES_PX = 12.0
+# The largest blur of a level (option blur_levels_px, and the levels added for sparse lines).
+_MAX_BLUR_PX = 100.0
 _SPARSE_COARSE_BLUR_FRACTIONS = (1.0 / 3.0, 1.0 / 6.0)
+
+
+def sparse_lines_levels(line_px: float) -> list[float]:
+    """The blur levels (px) the search starts with when the laser lines lie ``line_px``
+    pixels apart (more than _SPARSE_LINES_PX): a third and a sixth of the spacing, rounded
+    to 0.1 px for readable diagnostics, never above the largest blur a user may set."""
+    return [min(round(line_px * f, 1), _MAX_BLUR_PX) for f in _SPARSE_COARSE_BLUR_FRACTIONS]
 
 
 def _line_spacing_px(grids: list[ContrastGrid], cameras: tuple[Any, ...]) -> float | None:
@@ -729,9 +738,10 @@ def calibrate_scan_image(
     unc = _init_uncertainty(config)
     min_overlap = float(config.get("min_overlap", 0.0))
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
-    if any(not 0 <= b <= 100 for b in levels):
+    if any(not 0 <= b <= _MAX_BLUR_PX for b in levels):
         # (a Gaussian of millions of pixels exhausts the memory)
-        raise InputFormatError(f"option blur_levels_px: each blur 0 .. 100 px, got {levels}")
+        raise InputFormatError(
+            f"option blur_levels_px: each blur 0 .. {_MAX_BLUR_PX:g} px, got {levels}")
     if config["optimizer"] not in ("bb", "nelder-mead", "none"):
         raise InputFormatError(
             f"option optimizer: 'bb', 'nelder-mead' or 'none', got {config['optimizer']!r}"
@@ -768,9 +778,9 @@ def calibrate_scan_image(
         # start the search was lost in 3 of 40 simulated trials (README, "A 16-line head").
         # Coarser levels first widen the basin; they scale with the gap they must bridge
         # (a 2 deg start error on 2 deg lines is a whole line; 4 px first still lost 1 of 40
-        # at 25 px, a third of the spacing none). Rounded to 0.1 px for readable diagnostics.
+        # at 25 px, a third of the spacing none).
         assert line_px is not None
-        levels = [*(round(line_px * f, 1) for f in _SPARSE_COARSE_BLUR_FRACTIONS), *levels]
+        levels = [*sparse_lines_levels(line_px), *levels]
         config = {**config, "blur_levels_px": levels}
     pairs = prepare_pairs(
         obs_c,
