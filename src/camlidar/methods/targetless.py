@@ -521,8 +521,8 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
 # Laser lines more than this many pixels apart in the images get coarser blur levels first,
 # these fractions of the spacing (simulated streets: a 16-line head 8 px apart at 414 x 125
 # kept every trial with the default levels; 25 px apart at 1242 x 375 it lost 3 of 40, 1 of
-# 40 with 4 and 2 px added, none with 8 and 4 px; a 64-line head is 2-6 px apart, real
-# KITTI about 5).
+# 40 with 4 and 2 px added, none of 100 with these; a 32-line head 17 px apart lost 2 of 40
+# without them, none with; a 64-line head is 2-6 px apart, real KITTI about 5).
 _SPARSE_LINES_PX = 12.0
 # The largest blur of a level (option blur_levels_px, and the levels added for sparse lines).
 _MAX_BLUR_PX = 100.0
