@@ -46,6 +46,7 @@ from camlidar.methods.targetless import (
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.pose_search import PoseChart
 from camlidar.progress import progress
+from camlidar.sim.lidar_sim import HEADS
 from camlidar.sim.spinning_lidar import draw_spinning_lidar, spinning_lidar_scene
 
 # (label, reader, path, reader options): <= 10 frames each.
@@ -550,7 +551,7 @@ def main() -> int:
     ap.add_argument("--pool-scans", type=int, default=None, help="stops per street (a); 40")
     ap.add_argument("--image-scale", type=int, default=1,
                     help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
-    ap.add_argument("--lidar", default="hdl64e", choices=("hdl64e", "hdl32e", "vlp16"),
+    ap.add_argument("--lidar", default="hdl64e", choices=HEADS,
                     help="(a): the simulated lidar head")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a method option on top of the defaults (every variant, both studies), "

@@ -35,7 +35,7 @@ from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.sim.camera_sim import render
-from camlidar.sim.lidar_sim import SpinningLidarModel
+from camlidar.sim.lidar_sim import HEADS, SpinningLidarModel
 from camlidar.sim.noise import add_pixel_noise, quantize_uint8
 from camlidar.sim.registry import Option, Scenario, SimulatedDataset, register_scenario
 from camlidar.sim.scene import Scene, quad
@@ -280,7 +280,7 @@ register_scenario(
         "ground and a wall behind (checkerboard-3d)",
         options=(
             Option("n_views", int, 15, "number of board poses"),
-            Option("lidar", str, "hdl64e", "hdl64e, hdl32e or vlp16"),
+            Option("lidar", str, "hdl64e", "the head: " + ", ".join(HEADS)),
             Option("width", int, 621, "image width in pixels"),
             Option("height", int, 188, "image height in pixels"),
             Option("range_noise", float, 0.02, "lidar range noise, metres (1-sigma)"),

@@ -55,7 +55,7 @@ from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
 from camlidar.sim.camera_sim import check_image_size, render, shaded_intensity
-from camlidar.sim.lidar_sim import SpinningLidarModel
+from camlidar.sim.lidar_sim import HEADS, SpinningLidarModel
 from camlidar.sim.noise import add_pixel_noise, add_range_noise, quantize_uint8
 from camlidar.sim.raycast import raycast
 from camlidar.sim.registry import Option, Scenario, SimulatedDataset, register_scenario
@@ -504,7 +504,7 @@ register_scenario(
             Option("scene", str, "street", "street (KITTI-like) or garage (near walls)"),
             Option("n_scans", int, 10, "number of scan-image pairs"),
             Option("cameras", int, 1, "1 or 2 (stereo rig with known baseline)"),
-            Option("lidar", str, "hdl64e", "hdl64e, hdl32e or vlp16"),
+            Option("lidar", str, "hdl64e", "the head: " + ", ".join(HEADS)),
             Option("width", int, 621, "image width in pixels"),
             Option("height", int, 188, "image height in pixels"),
             Option("init_error_cm", float, 5.0, "nominal extrinsic translation error"),
