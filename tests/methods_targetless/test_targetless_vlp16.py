@@ -42,17 +42,17 @@ def test_sixteen_lines_with_and_without_rings() -> None:
 
 def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
     # 1242 x 375: the lines lie 25 px apart, so the search starts with blur levels of a
-    # third and a sixth of that. Bounds: three times the 40-trial sample std at 10 scans
-    # (README: 1.6, 3.0, 1.2 mm / 0.013, 0.005, 0.007 deg), times sqrt(10 / 6).
+    # half and a quarter of that. Bounds: three times the 40-trial sample std at 10 scans
+    # (README: 1.6, 2.5, 1.1 mm / 0.011, 0.004, 0.006 deg), times sqrt(10 / 6).
     ds = simulate_spinning_lidar(1, scene="street", n_scans=6, width=1242, height=375,
                                  lidar="vlp16")
     m = get_method("mi")
     res = m.calibrate(ds.observations, resolve_config(m, {}), None)
     assert abs(res.diagnostics["line_spacing_px"] - 25.38) < 0.05
-    assert res.diagnostics["blur_levels_px"] == [8.5, 4.2, 1.0, 0.0]
+    assert res.diagnostics["blur_levels_px"] == [12.7, 6.3, 1.0, 0.0]
     xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
-    assert np.all(np.abs(xi[:3]) * 1000 < [6.4, 11.6, 4.7]), xi
-    assert np.all(np.abs(np.degrees(xi[3:])) < [0.050, 0.019, 0.027]), xi
+    assert np.all(np.abs(xi[:3]) * 1000 < [6.3, 9.7, 4.2]), xi
+    assert np.all(np.abs(np.degrees(xi[3:])) < [0.043, 0.016, 0.023]), xi
     # with the option off the levels stay as given
     off = m.calibrate(ds.observations, resolve_config(
         m, {"sparse_lines_blur": False, "global_search": False}), None)
@@ -60,7 +60,8 @@ def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
 
 
 def test_sparse_lines_levels_scale_with_the_spacing() -> None:
-    assert sparse_lines_levels(25.38) == [8.5, 4.2]  # VLP-16 at 1242 x 375
-    assert sparse_lines_levels(16.92) == [5.6, 2.8]  # HDL-32E at 1242 x 375
+    assert sparse_lines_levels(25.38) == [12.7, 6.3]  # VLP-16 at 1242 x 375
+    assert sparse_lines_levels(16.92) == [8.5, 4.2]  # HDL-32E at 1242 x 375
     # a long lens on a sparse head: no level above the largest blur a user may set
     assert sparse_lines_levels(900.0) == [100.0, 100.0]
+    assert sparse_lines_levels(300.0) == [100.0, 75.0]

@@ -192,8 +192,8 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
     "ridge_scan": None,
     # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
-    # apart in the images (a 16-line head on a large image), blur levels of a third and a
-    # sixth of their spacing first (README, "A 16-line head")
+    # apart in the images (a 16-line head on a large image), blur levels of a half and a
+    # quarter of their spacing first (README, "A 16-line head")
     "sparse_lines_blur": True,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
@@ -521,17 +521,18 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
 # Laser lines more than this many pixels apart in the images get coarser blur levels first,
 # these fractions of the spacing (simulated streets: a 16-line head 8 px apart at 414 x 125
 # kept every trial with the default levels; 25 px apart at 1242 x 375 it lost 3 of 40, 1 of
-# 40 with 4 and 2 px added, none of 100 with these; a 32-line head 17 px apart lost 2 of 40
+# 40 with 4 and 2 px added; with a third and a sixth of the spacing mi lost none of 100 but
+# chi2 1 of 40, with these no statistic lost any; a 32-line head 17 px apart lost 2 of 40
 # without them, none with; a 64-line head is 2-6 px apart, real KITTI about 5).
 _SPARSE_LINES_PX = 12.0
 # The largest blur of a level (option blur_levels_px, and the levels added for sparse lines).
 _MAX_BLUR_PX = 100.0
-_SPARSE_COARSE_BLUR_FRACTIONS = (1.0 / 3.0, 1.0 / 6.0)
+_SPARSE_COARSE_BLUR_FRACTIONS = (0.5, 0.25)
 
 
 def sparse_lines_levels(line_px: float) -> list[float]:
     """The blur levels (px) the search starts with when the laser lines lie ``line_px``
-    pixels apart (more than _SPARSE_LINES_PX): a third and a sixth of the spacing, rounded
+    pixels apart (more than _SPARSE_LINES_PX): a half and a quarter of the spacing, rounded
     to 0.1 px for readable diagnostics, never above the largest blur a user may set."""
     return [min(round(line_px * f, 1), _MAX_BLUR_PX) for f in _SPARSE_COARSE_BLUR_FRACTIONS]
 
@@ -778,7 +779,7 @@ def calibrate_scan_image(
         # start the search was lost in 3 of 40 simulated trials (README, "A 16-line head").
         # Coarser levels first widen the basin; they scale with the gap they must bridge
         # (a 2 deg start error on 2 deg lines is a whole line; 4 px first still lost 1 of 40
-        # at 25 px, a third of the spacing none).
+        # at 25 px, a third of the spacing 1 of 40 with chi2, a half none).
         assert line_px is not None
         levels = [*sparse_lines_levels(line_px), *levels]
         config = {**config, "blur_levels_px": levels}
