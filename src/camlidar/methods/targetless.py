@@ -726,11 +726,7 @@ def calibrate_scan_image(
     coarse_restarts = option_int(config, "coarse_restarts", RANGES)
     max_iter = option_int(config, "max_iterations", RANGES)
     final_step = float(config.get("final_step", 0.0))
-    frame_jackknife = config.get("frame_jackknife", False)
-    if not isinstance(frame_jackknife, bool):
-        raise InputFormatError(
-            f"option frame_jackknife: expected true or false, got {frame_jackknife!r}"
-        )
+    frame_jackknife = _bool_option(config, "frame_jackknife")
     if frame_jackknife and len(obs.frames) < 2:
         raise InsufficientDataError(
             "option frame_jackknife: needs at least 2 frames (leaves one out in turn), "
@@ -757,22 +753,14 @@ def calibrate_scan_image(
                                "the readout or estimate it, not both")
     readout_bound = readout_bound_option(config.get("rolling_shutter_bound_s", 0.1))
     T_start, start_src = _start(obs, initial)
-    if not isinstance(config.get("reflectivity_contrast", False), bool):
-        raise InputFormatError(
-            "option reflectivity_contrast: expected true or false, got "
-            f"{config['reflectivity_contrast']!r}"
-        )
+    _bool_option(config, "reflectivity_contrast")
     grids: list[ContrastGrid] = []
     obs_c = (obs if statistic == "edge"
              else reflectivity_contrast_observations(obs, config, grids, prep_cache))
     line_px = _line_spacing_px(grids, obs.cameras)
-    if not isinstance(config.get("sparse_lines_blur", False), bool):
-        raise InputFormatError("option sparse_lines_blur: expected true or false, got "
-                               f"{config['sparse_lines_blur']!r}")
-    sparse = (bool(config.get("sparse_lines_blur", False))
+    sparse = (_bool_option(config, "sparse_lines_blur")
               and line_px is not None and line_px > _SPARSE_LINES_PX
-              and [float(b) for b in config["blur_levels_px"]]
-              == [float(b) for b in HISTOGRAM_DEFAULTS["blur_levels_px"]])
+              and levels == [float(b) for b in HISTOGRAM_DEFAULTS["blur_levels_px"]])
     if sparse:
         # Laser lines far apart in the image (a 16-line head on a large image): at the
         # default blur the statistic has no slope between them, and from a 5 cm / 2 deg
@@ -822,10 +810,7 @@ def calibrate_scan_image(
 
     max_m = float(config["max_offset_m"])
     max_rad = float(np.radians(float(config["max_offset_deg"])))
-    information_polish = config.get("information_polish", False)
-    if not isinstance(information_polish, bool):
-        raise InputFormatError(
-            f"option information_polish: expected true or false, got {information_polish!r}")
+    information_polish = _bool_option(config, "information_polish")
     ridge_option = config.get("ridge_scan")
     if ridge_option is None or ridge_option == "auto":
         # clouds on the angular grid: there the final search stopped short of the
@@ -838,11 +823,7 @@ def calibrate_scan_image(
             f"option ridge_scan: expected true, false or auto, got {ridge_option!r}")
     # the scan follows the information polish, on the histogram statistics' costs only
     ridge = ridge and information_polish and statistic != "edge"
-    if not isinstance(config.get("rough_guess_check", False), bool):
-        raise InputFormatError(
-            "option rough_guess_check: expected true or false, got "
-            f"{config['rough_guess_check']!r}"
-        )
+    _bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
     # poses, and on KITTI's 2-3-frame sets the extra starts found more of them (README).
@@ -1360,12 +1341,18 @@ def calibrate_scan_image(
     return CalibrationResult(method, tuple(extr), diag, dict(config))
 
 
-def _estimate_option(config: Mapping[str, Any], name: str, statistic: str) -> bool:
-    """A timing parameter's ``estimate_...`` option: a boolean, and only for the histogram
-    statistics, whose profile and information estimate it. Raises InputFormatError."""
+def _bool_option(config: Mapping[str, Any], name: str) -> bool:
+    """Option ``name``: true or false (False when absent). Raises InputFormatError."""
     value = config.get(name, False)
     if not isinstance(value, bool):
         raise InputFormatError(f"option {name}: expected true or false, got {value!r}")
+    return value
+
+
+def _estimate_option(config: Mapping[str, Any], name: str, statistic: str) -> bool:
+    """A timing parameter's ``estimate_...`` option: a boolean, and only for the histogram
+    statistics, whose profile and information estimate it. Raises InputFormatError."""
+    value = _bool_option(config, name)
     if value and statistic == "edge":
         raise InputFormatError(f"option {name}: for mi, chi2 and nid (the histogram "
                                "statistics' profile and information)")
