@@ -258,14 +258,12 @@ class SpinningLidarModel:
 
     @classmethod
     def named(cls, name: str, **overrides: object) -> SpinningLidarModel:
-        """The model called ``name`` (one of ``HEADS``) with ``overrides``."""
-        if name == "hdl64e":
-            return cls.hdl64e(**overrides)
-        if name == "hdl32e":
-            return cls.hdl32e(**overrides)
-        if name == "vlp16":
-            return cls.vlp16(**overrides)
-        raise InputFormatError(f"lidar: one of {', '.join(HEADS)}, got {name!r}")
+        """The model called ``name`` (one of ``HEADS``, each a constructor of the same name)
+        with ``overrides``."""
+        if name not in HEADS:
+            raise InputFormatError(f"lidar: one of {', '.join(HEADS)}, got {name!r}")
+        model: SpinningLidarModel = getattr(cls, name)(**overrides)
+        return model
 
     @property
     def n_rings(self) -> int:
