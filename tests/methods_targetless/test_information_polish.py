@@ -89,7 +89,7 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)
     m = get_method("mi")
     assert m.defaults["information_polish"] is True
-    local = {"global_search": False}
+    local = {"global_search": False, "peak_fit": False}  # the polish's own end
     new = m.calibrate(obs, resolve_config(m, local), None).primary.T
     old = m.calibrate(obs, resolve_config(m, {**local, "information_polish": False}),
                       None).primary.T
@@ -111,7 +111,7 @@ def test_ridge_scan_auto_is_the_default_and_off_on_laser_lines() -> None:
     assert all(np.array_equal(r.primary.T, runs[0].primary.T) for r in runs)
 
 
-@pytest.mark.parametrize("option", ["information_polish", "ridge_scan"])
+@pytest.mark.parametrize("option", ["information_polish", "ridge_scan", "peak_fit"])
 def test_the_option_is_a_boolean(option: str) -> None:
     ds = draw_spinning_lidar(spinning_lidar_scene(1, scene="garage", n_scans=2, width=207,
                                                   height=63), 0)
@@ -131,7 +131,7 @@ def test_the_ridge_scan_reaches_the_peak_the_climbs_stop_short_of() -> None:
                                                   width=414, height=125), 2)
     obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)
     m = get_method("mi")
-    local = {"global_search": False}
+    local = {"global_search": False, "peak_fit": False}  # the searches' own ends
     scanned = m.calibrate(obs, resolve_config(m, {**local, "ridge_scan": True}), None)
     climbed = m.calibrate(obs, resolve_config(m, {**local, "ridge_scan": False}), None)
     cost = _default_cost(obs)
@@ -139,3 +139,40 @@ def test_the_ridge_scan_reaches_the_peak_the_climbs_stop_short_of() -> None:
     assert cost(T_new[None])[0] > cost(T_old[None])[0] + 3e-4
     assert scanned.diagnostics["cost"] > climbed.diagnostics["cost"] + 3e-4
     assert abs(_ridge_peak(cost, T_new, 1.5)) < 0.1 < 0.6 < _ridge_peak(cost, T_old, 1.5)
+
+
+def _smooth_ridge_top(cost: HistogramCost, T: np.ndarray) -> float:
+    """Where a parabola fitted by least squares to ``cost`` along the ridge through ``T``
+    (81 points over ±2 ridge units, the bumps and all) has its top, in ridge units."""
+    unit = np.r_[0, 0.0086, 0, np.radians(0.051), 0, 0]
+    steps = np.linspace(-2.0, 2.0, 81)
+    a, b, _ = np.polyfit(steps, cost(np.stack([se3.se3_exp(s * unit) @ T for s in steps])), 2)
+    return float(-b / (2 * a))
+
+
+def test_the_peak_fit_ends_on_the_top_of_the_ridge_not_on_a_bump() -> None:
+    # street 10002, 10 stops at 414 x 125, the local stage from the truth, two noise draws
+    # (measured): the searches end on bumps on the ridge's far side, rho_y -3.1 and -2.6 mm,
+    # 0.36 units short of a parabola's top fitted along the ridge through them; the fitted
+    # peak puts both draws at +1.4 and +1.5 mm, 0.11-0.14 units from that top: the top of
+    # the smooth peak the bumps sit on (this street's own ridge offset), the same for both.
+    scene = spinning_lidar_scene(10002, scene="street", n_scans=10, width=414, height=125)
+    m = get_method("mi")
+    assert m.defaults["peak_fit"] is None  # auto: on, the lines lie 8 px apart here
+    rho_y_fit = []
+    for draw in (0, 1):
+        ds = draw_spinning_lidar(scene, draw)
+        obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)
+        fitted = m.calibrate(obs, resolve_config(m, {"global_search": False}), None)
+        searched = m.calibrate(obs, resolve_config(m, {"global_search": False,
+                                                       "peak_fit": False}), None)
+        assert fitted.diagnostics["peak_fit"] is True
+        assert searched.diagnostics["peak_fit"] is False
+        cost = _default_cost(obs)
+        T_fit, T_end = fitted.primary.T, searched.primary.T
+        assert abs(_smooth_ridge_top(cost, T_fit)) < 0.2 < 0.3 < _smooth_ridge_top(cost, T_end)
+        e_fit = se3.se3_log(T_fit @ se3.inverse(ds.truth.primary.T))
+        e_end = se3.se3_log(T_end @ se3.inverse(ds.truth.primary.T))
+        assert e_end[1] < -2e-3 and 0.9e-3 < e_fit[1] < 2e-3, (e_end[:3], e_fit[:3])
+        rho_y_fit.append(e_fit[1])
+    assert abs(rho_y_fit[0] - rho_y_fit[1]) < 0.3e-3

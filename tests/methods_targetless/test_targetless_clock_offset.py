@@ -65,9 +65,12 @@ def test_the_offset_is_found_and_the_pose_comes_back(late_camera: SimulatedDatas
     assert profile[:, 0].min() == -50.0 and profile[:, 0].max() == 50.0
     # the estimate is the best offset tried (scores rounded to 1e-6 in the diagnostics)
     assert profile[profile[:, 0] == offset, 1][0] == profile[:, 1].max()
-    # and the pose there is the final search's, which climbs above where the profile's own
-    # search along the axes stopped (measured +8.3e-5 on a statistic of 0.2266; 0 without)
-    assert diag["cost"] > profile[:, 1].max() + 2e-5
+    # and the pose there is the final search's, which climbed +8.3e-5 above where the
+    # profile's own search along the axes stopped (on a statistic of 0.2266), moved to the
+    # fitted peak's top, which scores as high as the profile's best (measured 0.2265751
+    # against 0.226575): not a bump's height (1e-4) below it
+    assert diag["peak_fit"] is True
+    assert diag["cost"] > profile[:, 1].max() - 2e-5
     assert diag["motion_spread"]["speed_m_s"] > 2.0
 
 

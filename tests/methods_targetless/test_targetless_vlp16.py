@@ -35,6 +35,7 @@ def test_sixteen_lines_with_and_without_rings() -> None:
         assert "blur_levels_px" not in res.diagnostics
         if grid == "ring lines":
             assert abs(res.diagnostics["line_spacing_px"] - 8.44) < 0.05
+        assert res.diagnostics["peak_fit"] is True  # auto: the lines lie close enough
         xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
         assert np.all(np.abs(xi[:3]) * 1000 < BOUND_MM), xi
         assert np.all(np.abs(np.degrees(xi[3:])) < BOUND_DEG), xi
@@ -50,6 +51,9 @@ def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
     res = m.calibrate(ds.observations, resolve_config(m, {}), None)
     assert abs(res.diagnostics["line_spacing_px"] - 25.38) < 0.05
     assert res.diagnostics["blur_levels_px"] == [12.7, 6.3, 1.0, 0.0]
+    # and the estimate stays the search's end (option peak_fit, auto; README "The fitted
+    # peak": here the fitted top lay 2 mm out along the ridge)
+    assert res.diagnostics["peak_fit"] is False
     xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))
     assert np.all(np.abs(xi[:3]) * 1000 < [6.3, 9.7, 4.2]), xi
     assert np.all(np.abs(np.degrees(xi[3:])) < [0.043, 0.016, 0.023]), xi

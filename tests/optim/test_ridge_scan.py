@@ -1,5 +1,6 @@
 """Ridge scans (``optim.ridge_scan``): a quadratic fitted around a pose sees through bumps
-that stop every local step, and a scan along its flattest axes finds the higher ridge."""
+that stop every local step, and a scan along its flattest axes finds the higher ridge; the
+fit's own top along them (``quadratic_peak``) does not follow the bumps at all."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import numpy as np
 
 from camlidar.optim.compass_search import compass_search, information_directions
 from camlidar.optim.pose_search import PoseChart
-from camlidar.optim.ridge_scan import quadratic_fit, ridge_scan
+from camlidar.optim.ridge_scan import quadratic_fit, quadratic_peak, ridge_scan
 
 # A ridge along u = (e0 + e3) / sqrt(2) (scaled units), 250 times steeper across than along,
 # with its top 1.6 units out along it, and ripples along it (wavelength 0.8 units, amplitude
@@ -128,3 +129,71 @@ def test_the_second_fit_follows_the_ridge_of_a_peak_that_is_not_quadratic() -> N
         assert abs(twice.s @ u - 2.0) < 0.05
         assert np.linalg.norm(twice.s - (twice.s @ u) * u) < 0.01
         assert twice.value > once.value + 5e-5
+
+
+def _quadratic(chart: PoseChart, A: np.ndarray, top: np.ndarray,
+               ) -> Callable[[np.ndarray], np.ndarray]:
+    def f(T: np.ndarray) -> np.ndarray:
+        d = np.array([chart.coords(t) for t in T]) - top
+        return 0.3 - 0.5 * np.einsum("mi,ij,mj->m", d, A, d)
+    return f
+
+
+def _basis(seed: int) -> np.ndarray:
+    return np.linalg.qr(np.random.default_rng(seed).normal(size=(6, 6)))[0]
+
+
+def test_the_peak_fit_finds_a_quadratic_top_along_the_flat_axes_exactly() -> None:
+    # Four steep directions and two flat ones (a ridge); the top lies 1.2 and -0.8 units
+    # out along the flat ones and 0.1 along a steep one, which the fit leaves to the search.
+    V = _basis(2)
+    A = V @ np.diag([10.0, 8.0, 6.0, 4.0, 0.05, 0.02]) @ V.T
+    flat = 1.2 * V[:, 4] - 0.8 * V[:, 5]
+    chart = PoseChart(np.eye(4))
+    r = quadratic_peak(_quadratic(chart, A, flat + 0.1 * V[:, 0]), chart,
+                       np.random.default_rng(0))
+    np.testing.assert_allclose(r.s, flat, atol=1e-8)
+    assert r.evaluations == 1 + 120 + 120 + 1  # the origin, two fits, the top
+    r0 = quadratic_peak(_quadratic(chart, A, flat), chart, np.random.default_rng(0))
+    np.testing.assert_allclose(r0.s, flat, atol=1e-8)
+    assert abs(r0.value - 0.3) < 1e-12
+
+
+def test_the_peak_fit_does_not_follow_the_bumps_that_the_scan_takes() -> None:
+    # The ridge of the module's test with its top at the origin and its ripples shifted by
+    # eight phases: the scan's best point jumps between the ripples' crests, the fit's top
+    # stays within 0.1 units of the ridge's.
+    chart = PoseChart(np.eye(4))
+    scan_t, peak_t = [], []
+    for phase in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+        def f(T: np.ndarray, phase: float = phase) -> np.ndarray:
+            s = np.array([chart.coords(t) for t in T])
+            t = s @ _U
+            return (-0.02 * t**2 - 5.0 * np.sum((s @ _ACROSS) ** 2, axis=-1)
+                    + 0.02 * np.cos(2 * np.pi * t / 0.8 + phase))
+        scan_t.append(ridge_scan(f, chart, np.random.default_rng(0)).s @ _U)
+        r = quadratic_peak(f, chart, np.random.default_rng(0), samples=240)
+        peak_t.append(r.s @ _U)
+        assert np.linalg.norm(r.s @ _ACROSS) < 0.01
+    assert np.std(scan_t) > 0.2, scan_t
+    assert np.max(np.abs(peak_t)) < 0.1, peak_t
+
+
+def test_the_peak_fit_leaves_a_direction_without_a_top_and_a_top_out_of_bounds() -> None:
+    V = _basis(4)
+    chart = PoseChart(np.eye(4))
+    # the flattest direction curves up (a saddle): only the other flat one moves
+    A = V @ np.diag([10.0, 8.0, 6.0, 4.0, 0.05, -0.02]) @ V.T
+    top = 1.2 * V[:, 4] - 0.8 * V[:, 5]
+    r = quadratic_peak(_quadratic(chart, A, top), chart, np.random.default_rng(0))
+    np.testing.assert_allclose(r.s, 1.2 * V[:, 4], atol=1e-8)
+    # the top scores -inf (outside the search's bounds): the origin stays
+    f = _quadratic(chart, A, top)
+
+    def bounded(T: np.ndarray) -> np.ndarray:
+        v = f(T)
+        s = np.array([chart.coords(t) for t in T])
+        return np.where(np.abs(s @ V[:, 4]) > 1.0, -np.inf, v)
+
+    r = quadratic_peak(bounded, chart, np.random.default_rng(0))
+    np.testing.assert_array_equal(r.s, np.zeros(6))

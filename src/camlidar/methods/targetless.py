@@ -106,7 +106,7 @@ from camlidar.optim.crlb import (
 )
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
-from camlidar.optim.ridge_scan import ridge_scan
+from camlidar.optim.ridge_scan import quadratic_peak, ridge_scan
 from camlidar.progress import progress
 
 __all__ = [
@@ -191,6 +191,13 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # simulation, 10 scans at 414 x 125, rho_y's std 2.06 -> 1.64 CRLB); on the same frames
     # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
     "ridge_scan": None,
+    # the estimate is the top of a quadratic fitted to the statistic about the final
+    # search's end, along its two flattest axes (optim.quadratic_peak): on the flat ridge
+    # the search ends on one of the statistic's bumps, and the best bump is a noisier
+    # estimate than the top of the peak they sit on (README, "The fitted peak"). true /
+    # false, or None (or "auto"), the default: off where the laser lines lie more than
+    # _SPARSE_LINES_PX apart in the images, on otherwise
+    "peak_fit": None,
     # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
     # apart in the images (a 16-line head on a large image), blur levels of a half and a
     # quarter of their spacing first (README, "A 16-line head")
@@ -555,6 +562,10 @@ _INFORMATION_ROUNDS = 3
 # of their quadratic's samples beside the option ``seed``.
 _RIDGE_ROUNDS = 3
 _RIDGE_STREAM = 1
+# The peak fit's rng stream, and its samples per fit (two fits; 240 measured on simulated
+# streets, README "The fitted peak")
+_PEAK_FIT_STREAM = 2
+_PEAK_FIT_SAMPLES = 240
 
 
 def _init_uncertainty(config: Mapping[str, Any]) -> tuple[float, float] | None:
@@ -823,6 +834,18 @@ def calibrate_scan_image(
             f"option ridge_scan: expected true, false or auto, got {ridge_option!r}")
     # the scan follows the information polish, on the histogram statistics' costs only
     ridge = ridge and information_polish and statistic != "edge"
+    peak_option = config.get("peak_fit")
+    if peak_option is None or peak_option == "auto":
+        # Not where the laser lines lie far apart: on a simulated VLP-16 at 1242 x 375 (25
+        # px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
+        # (README, "The fitted peak")
+        peak_fit = not (line_px is not None and line_px > _SPARSE_LINES_PX)
+    elif isinstance(peak_option, bool):
+        peak_fit = peak_option
+    else:
+        raise InputFormatError(
+            f"option peak_fit: expected true, false or auto, got {peak_option!r}")
+    peak_fit = peak_fit and statistic != "edge"
     _bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
@@ -1039,22 +1062,31 @@ def calibrate_scan_image(
         """The final search from ``T0`` (``climb``); with ``ridge`` (option ``ridge_scan``,
         histogram statistics with ``information_polish``) then ridge scans
         (``optim.ridge_scan``), each higher point found climbed again (at most
-        _RIDGE_ROUNDS)."""
+        _RIDGE_ROUNDS); with ``peak_fit`` (option ``peak_fit``) then the top of the
+        quadratic fitted about that end (``optim.quadratic_peak``)."""
         nonlocal evals
         T1 = climb(c, T0, raw)
-        if not ridge:
-            return T1
-        # Then along the ridge as a quadratic over a wider box sees it, where the steps
-        # above stop on its bumps; each move climbs again (the same rng every call, so the
-        # result does not depend on how often the final search ran before).
-        rng_ridge = np.random.default_rng((seed, _RIDGE_STREAM))
-        for _ in range(_RIDGE_ROUNDS):
+        if ridge:
+            # Then along the ridge as a quadratic over a wider box sees it, where the steps
+            # above stop on its bumps; each move climbs again (the same rng every call, so
+            # the result does not depend on how often the final search ran before).
+            rng_ridge = np.random.default_rng((seed, _RIDGE_STREAM))
+            for _ in range(_RIDGE_ROUNDS):
+                ch = PoseChart(T1)
+                r_scan = ridge_scan(c, ch, rng_ridge)
+                evals += r_scan.evaluations
+                if not np.any(r_scan.s):
+                    break
+                T1 = climb(c, ch.transform(r_scan.s), raw)
+        if peak_fit:
+            # Not climbed again: the top of the fit is the estimate, not a start (measured
+            # on simulated streets, 10 scans at 414 x 125: rho_y's spread 3.2 -> 1.7 mm).
             ch = PoseChart(T1)
-            r_scan = ridge_scan(c, ch, rng_ridge)
-            evals += r_scan.evaluations
-            if not np.any(r_scan.s):
-                break
-            T1 = climb(c, ch.transform(r_scan.s), raw)
+            r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
+                                    samples=_PEAK_FIT_SAMPLES)
+            evals += r_peak.evaluations
+            if np.any(r_peak.s):
+                T1 = ch.transform(r_peak.s)
         return T1
 
     def climb(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
@@ -1281,6 +1313,10 @@ def calibrate_scan_image(
         # whether the final search scans the ridge (option ridge_scan, auto: clouds
         # without laser lines; histogram statistics with information_polish)
         "ridge_scan": bool(ridge),
+        # whether the estimate is the top of the quadratic fitted about the final search's
+        # end (option peak_fit, auto: unless the laser lines lie far apart; histogram
+        # statistics)
+        "peak_fit": bool(peak_fit),
         # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result

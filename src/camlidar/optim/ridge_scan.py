@@ -6,7 +6,10 @@ about 10⁻⁴ high (on a value of about 0.2) a few millimetres apart, and compa
 size stop on them, also along the Fisher information's axes, which need not follow the
 ridge (the information sees only the cost's local gradients). A quadratic fitted by least
 squares to the cost over a box a few steps wide sees through the bumps: its flattest
-directions are the ridge, and a scan along them finds where the ridge is higher.
+directions are the ridge, and a scan along them finds where the ridge is higher, or the
+fit's own top along them (:func:`quadratic_peak`) is taken as the estimate: the bumps are
+the statistic's sampling noise, and the best of them is a noisier estimate than the top of
+the smooth peak they sit on.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from numpy.typing import NDArray
 
 from camlidar.optim.pose_search import BatchObjective, PoseChart
 
-__all__ = ["RidgeScan", "quadratic_fit", "ridge_scan"]
+__all__ = ["RidgeScan", "quadratic_fit", "quadratic_peak", "ridge_scan"]
 
 F64 = NDArray[np.float64]
 
@@ -32,6 +35,13 @@ def _design(S: F64) -> F64:
     return np.hstack([np.ones((S.shape[0], 1)), S, Q[:, _IU[0], _IU[1]]])
 
 
+def _coefficients(X: F64, values: F64) -> F64:
+    """The (28,) least-squares coefficients of the (M, 28) design ``X`` (:func:`_design`)
+    for finite ``values`` (M,)."""
+    coef, *_ = np.linalg.lstsq(X, values, rcond=None)
+    return np.asarray(coef, dtype=np.float64)
+
+
 def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
     """Least-squares quadratic through ``values`` (M,) at (M, 6) chart coordinates ``S``.
 
@@ -42,7 +52,7 @@ def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
     ok = np.isfinite(values)
     if int(np.count_nonzero(ok)) < 28:
         raise ValueError("quadratic_fit: fewer than 28 finite samples for 28 coefficients")
-    coef, *_ = np.linalg.lstsq(_design(S[ok]), values[ok], rcond=None)
+    coef = _coefficients(_design(S[ok]), values[ok])
     H = np.zeros((6, 6))
     H[_IU] = coef[7:]
     # q_ij s_i s_j with i < j is H_ij s_i s_j / 2 counted twice; q_ii s_i² is H_ii s_i² / 2
@@ -52,8 +62,8 @@ def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
 
 @dataclass(frozen=True)
 class RidgeScan:
-    """The best point of a ridge scan: chart coordinates ``s`` (6,), its ``value``, and the
-    ``evaluations`` the scan took."""
+    """The point a ridge scan or a peak fit chose: chart coordinates ``s`` (6,), its
+    ``value``, and the ``evaluations`` it took."""
 
     s: F64
     value: float
@@ -83,38 +93,147 @@ def ridge_scan(
     Returns the best point scored (the fits' samples included), the origin (``s`` = 0) when
     nothing scored higher than it.
     """
+    fit = _fit_about(f, chart, rng, radius, samples, half_width, refine)
+    if fit.H is None:
+        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations)
+    _, V = np.linalg.eigh(fit.H)  # ascending: the flattest directions (least negative) last
+    t = np.arange(-half_width, half_width + 0.5 * step, step)
+    t = t[np.abs(t) > 0.5 * step]  # the origin is scored already
+    line = np.vstack([t[:, None] * V[:, -1 - i][None] for i in range(directions)])
+    # every point scored, the scan's lines first (a tie goes to them), then the fits' samples
+    P = np.vstack([line, *fit.points])
+    pv = np.concatenate([np.asarray(chart.evaluate(f, line), dtype=np.float64), *fit.values])
+    evals = fit.evaluations + line.shape[0]
+    k = int(np.argmax(np.where(np.isfinite(pv), pv, -np.inf)))
+    if pv[k] > fit.origin_value:
+        return RidgeScan(P[k], float(pv[k]), evals)
+    return RidgeScan(np.zeros(6), fit.origin_value, evals)
+
+
+def quadratic_peak(
+    f: BatchObjective,
+    chart: PoseChart,
+    rng: np.random.Generator,
+    radius: float = 1.5,
+    samples: int = 120,
+    half_width: float = 2.5,
+    directions: int = 2,
+) -> RidgeScan:
+    """The top of a quadratic fitted around ``chart`` along its ``directions`` flattest axes.
+
+    The two fits are :func:`ridge_scan`'s (``samples`` points each, the second in a box
+    shaped by the first's curvatures, at most ``half_width`` chart units). Along each of the
+    last fit's ``directions`` eigenvectors of largest (least negative) curvature the point
+    moves to the fit's top when that top lies ``_TOP_SE`` standard errors (the bumps'
+    scatter about the fit, carried to the top by :func:`_top_along`) inside the fitted
+    samples' half-width along it (``sqrt(3)`` times their RMS coordinate along it, a
+    uniform spread's half-width). A direction whose fitted curvature is not negative, or
+    whose top the fit does not resolve inside its samples, is left alone (on KITTI the
+    statistic keeps rising along the optical axis, and the fit's top there lay 0.7-8 units
+    out, 0.3-1.4 units uncertain; in simulation within 1.1, 0.01-0.03), and so are the
+    steeper directions, which a local search resolves and a fit over a box this wide would
+    blur. Returns that point and its value, or the origin when the fit failed (fewer than
+    28 finite samples) or the point scores non-finite (outside the search's bounds).
+    """
+    fit = _fit_about(f, chart, rng, radius, samples, half_width, True)
+    if fit.H is None or fit.g is None:
+        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations)
+    w, V = np.linalg.eigh(fit.H)
+    s = np.zeros(6)
+    for i in range(1, directions + 1):
+        v = V[:, -i]
+        if w[-i] >= 0:
+            continue
+        t, se = _top_along(fit.fitted, fit.fitted_values, v)
+        # the samples' half-width along v, were they uniform along it (their extreme
+        # ones reach a box's corners, where the fit has the fewest samples)
+        width = np.sqrt(3.0 * float(np.mean((fit.fitted @ v) ** 2)))
+        if abs(t) + _TOP_SE * se <= width:
+            s += t * v
+    if not np.any(s):
+        return RidgeScan(s, fit.origin_value, fit.evaluations)
+    value = float(np.asarray(chart.evaluate(f, s[None]), dtype=np.float64)[0])
+    if not np.isfinite(value):
+        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations + 1)
+    return RidgeScan(s, value, fit.evaluations + 1)
+
+
+# A fitted top is taken when it lies this many standard errors inside the samples' width.
+_TOP_SE = 2.0
+
+
+def _top_along(S: F64, values: F64, v: F64) -> tuple[float, float]:
+    """The top ``t`` of the quadratic fitted to ``values`` (M,) at ``S`` (M, 6) along the
+    unit direction ``v`` (6,) through the origin, and its standard error.
+
+    Along ``v`` the fit is ``c + a t + b t² / 2`` with ``a = g·v`` and ``b = vᵀHv``, both
+    linear in the 28 coefficients; the error propagates the coefficients' least-squares
+    covariance (the residuals' variance — the statistic's bumps — times ``(XᵀX)⁻¹``)
+    through ``t = -a / b``. Needs ``b < 0`` and more than 28 samples.
+    """
+    X = _design(S)
+    coef = _coefficients(X, values)
+    resid = values - X @ coef
+    sigma2 = float(resid @ resid) / max(X.shape[0] - X.shape[1], 1)
+    da = np.zeros(X.shape[1])
+    da[1:7] = v
+    db = np.zeros(X.shape[1])
+    db[7:] = 2.0 * v[_IU[0]] * v[_IU[1]]  # q_ij s_i s_j along v: vᵀHv = 2 sum q_ij v_i v_j
+    a, b = float(da @ coef), float(db @ coef)
+    t = -a / b
+    J = -(da + t * db) / b
+    cov = sigma2 * np.linalg.pinv(X.T @ X)
+    return t, float(np.sqrt(max(float(J @ cov @ J), 0.0)))
+
+
+@dataclass(frozen=True)
+class _Fit:
+    """The samples about a chart's origin and the quadratic fitted to them: the origin's
+    value, the samples' (M_i, 6) coordinates and (M_i,) values per batch, the fit's gradient
+    (6,) and Hessian (6, 6) at the origin (``None`` when it failed), the (M, 6) finite samples
+    it was fitted to and their (M,) values, and the evaluations taken."""
+
+    origin_value: float
+    points: list[F64]
+    values: list[F64]
+    g: F64 | None
+    H: F64 | None
+    fitted: F64
+    fitted_values: F64
+    evaluations: int
+
+
+def _fit_about(
+    f: BatchObjective, chart: PoseChart, rng: np.random.Generator, radius: float,
+    samples: int, half_width: float, refine: bool,
+) -> _Fit:
+    """``samples`` points from the box ``±radius`` about the chart's origin (one batch with
+    the origin), a quadratic fitted to them; with ``refine`` a second batch in a box along
+    that fit's eigenvectors (``_refined_radii``) and the quadratic fitted to it instead."""
     S = rng.uniform(-radius, radius, (samples, 6))
     v = np.asarray(chart.evaluate(f, np.vstack([np.zeros((1, 6)), S])), dtype=np.float64)
-    v0 = float(v[0])
-    try:
-        _, H = quadratic_fit(S, v[1:])
-    except ValueError:
-        return RidgeScan(np.zeros(6), v0, samples + 1)
-    # every point scored, the scan's lines first (a tie goes to them), then the fits' samples
     points, values = [S], [v[1:]]
-    w, V = np.linalg.eigh(H)  # ascending: the flattest directions (least negative) last
+    try:
+        g, H = quadratic_fit(S, v[1:])
+    except ValueError:
+        return _Fit(float(v[0]), points, values, None, None, S, v[1:], samples + 1)
+    ok = np.isfinite(v[1:])
+    fitted, fitted_values = S[ok], v[1:][ok]
     if refine:
+        w, V = np.linalg.eigh(H)
         r = _refined_radii(w, radius, half_width)
         S2 = (rng.uniform(-1.0, 1.0, (samples, 6)) * r) @ V.T
         v2 = np.asarray(chart.evaluate(f, S2), dtype=np.float64)
         points.append(S2)
         values.append(v2)
         try:
-            _, H = quadratic_fit(S2, v2)
-            w, V = np.linalg.eigh(H)
+            g, H = quadratic_fit(S2, v2)
+            ok = np.isfinite(v2)
+            fitted, fitted_values = S2[ok], v2[ok]
         except ValueError:
-            pass
-    t = np.arange(-half_width, half_width + 0.5 * step, step)
-    t = t[np.abs(t) > 0.5 * step]  # the origin is scored already
-    line = np.vstack([t[:, None] * V[:, -1 - i][None] for i in range(directions)])
-    points.insert(0, line)
-    values.insert(0, np.asarray(chart.evaluate(f, line), dtype=np.float64))
-    P, pv = np.vstack(points), np.concatenate(values)
-    evals = 1 + P.shape[0]
-    k = int(np.argmax(np.where(np.isfinite(pv), pv, -np.inf)))
-    if pv[k] > v0:
-        return RidgeScan(P[k], float(pv[k]), evals)
-    return RidgeScan(np.zeros(6), v0, evals)
+            pass  # the first fit stands
+    return _Fit(float(v[0]), points, values, g, H, fitted, fitted_values,
+                1 + sum(p.shape[0] for p in points))
 
 
 def _refined_radii(w: F64, radius: float, half_width: float) -> F64:
