@@ -769,8 +769,8 @@ def calibrate_scan_image(
     obs_c = (obs if statistic == "edge"
              else reflectivity_contrast_observations(obs, config, grids, prep_cache))
     line_px = _line_spacing_px(grids, obs.cameras)
-    sparse = (_bool_option(config, "sparse_lines_blur")
-              and line_px is not None and line_px > _SPARSE_LINES_PX
+    lines_far_apart = line_px is not None and line_px > _SPARSE_LINES_PX
+    sparse = (_bool_option(config, "sparse_lines_blur") and lines_far_apart
               and levels == [float(b) for b in HISTOGRAM_DEFAULTS["blur_levels_px"]])
     if sparse:
         # Laser lines far apart in the image (a 16-line head on a large image): at the
@@ -822,30 +822,15 @@ def calibrate_scan_image(
     max_m = float(config["max_offset_m"])
     max_rad = float(np.radians(float(config["max_offset_deg"])))
     information_polish = _bool_option(config, "information_polish")
-    ridge_option = config.get("ridge_scan")
-    if ridge_option is None or ridge_option == "auto":
-        # clouds on the angular grid: there the final search stopped short of the
-        # statistic's peak next to the reference (shuffled KITTI, README)
-        ridge = pairs.frames_without_lines > 0
-    elif isinstance(ridge_option, bool):
-        ridge = ridge_option
-    else:
-        raise InputFormatError(
-            f"option ridge_scan: expected true, false or auto, got {ridge_option!r}")
+    # auto: clouds on the angular grid, where the final search stopped short of the
+    # statistic's peak next to the reference (shuffled KITTI, README)
+    ridge = _auto_option(config, "ridge_scan", pairs.frames_without_lines > 0)
     # the scan follows the information polish, on the histogram statistics' costs only
     ridge = ridge and information_polish and statistic != "edge"
-    peak_option = config.get("peak_fit")
-    if peak_option is None or peak_option == "auto":
-        # Not where the laser lines lie far apart: on a simulated VLP-16 at 1242 x 375 (25
-        # px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
-        # (README, "The fitted peak")
-        peak_fit = not (line_px is not None and line_px > _SPARSE_LINES_PX)
-    elif isinstance(peak_option, bool):
-        peak_fit = peak_option
-    else:
-        raise InputFormatError(
-            f"option peak_fit: expected true, false or auto, got {peak_option!r}")
-    peak_fit = peak_fit and statistic != "edge"
+    # auto: not where the laser lines lie far apart; on a simulated VLP-16 at 1242 x 375
+    # (25 px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
+    # (README, "The fitted peak")
+    peak_fit = _auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
     _bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
@@ -1382,6 +1367,17 @@ def _bool_option(config: Mapping[str, Any], name: str) -> bool:
     value = config.get(name, False)
     if not isinstance(value, bool):
         raise InputFormatError(f"option {name}: expected true or false, got {value!r}")
+    return value
+
+
+def _auto_option(config: Mapping[str, Any], name: str, auto: bool) -> bool:
+    """Option ``name``: true, false, or None / ``"auto"`` (absent: None), which gives
+    ``auto``. Raises InputFormatError."""
+    value = config.get(name)
+    if value is None or value == "auto":
+        return auto
+    if not isinstance(value, bool):
+        raise InputFormatError(f"option {name}: expected true, false or auto, got {value!r}")
     return value
 
 

@@ -35,11 +35,25 @@ def _design(S: F64) -> F64:
     return np.hstack([np.ones((S.shape[0], 1)), S, Q[:, _IU[0], _IU[1]]])
 
 
-def _coefficients(X: F64, values: F64) -> F64:
-    """The (28,) least-squares coefficients of the (M, 28) design ``X`` (:func:`_design`)
-    for finite ``values`` (M,)."""
-    coef, *_ = np.linalg.lstsq(X, values, rcond=None)
+def _coefficients(S: F64, values: F64) -> F64:
+    """The (28,) least-squares coefficients (:func:`_design`'s columns) of the quadratic
+    through the finite ``values`` (M,) at (M, 6) chart coordinates ``S``; fewer than 28
+    finite ones raise ``ValueError``."""
+    ok = np.isfinite(values)
+    if int(np.count_nonzero(ok)) < 28:
+        raise ValueError("quadratic_fit: fewer than 28 finite samples for 28 coefficients")
+    coef, *_ = np.linalg.lstsq(_design(S[ok]), values[ok], rcond=None)
     return np.asarray(coef, dtype=np.float64)
+
+
+def _gradient_hessian(coef: F64) -> tuple[F64, F64]:
+    """(gradient (6,), Hessian (6, 6)) at the origin of the quadratic with coefficients
+    ``coef`` (28,)."""
+    H = np.zeros((6, 6))
+    H[_IU] = coef[7:]
+    # q_ij s_i s_j with i < j is H_ij s_i s_j / 2 counted twice; q_ii s_i² is H_ii s_i² / 2
+    H = H + H.T
+    return np.asarray(coef[1:7], dtype=np.float64), H
 
 
 def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
@@ -49,15 +63,7 @@ def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
     values (outside the search bounds, too few votes) are left out; fewer than 28 finite
     ones raise ``ValueError``.
     """
-    ok = np.isfinite(values)
-    if int(np.count_nonzero(ok)) < 28:
-        raise ValueError("quadratic_fit: fewer than 28 finite samples for 28 coefficients")
-    coef = _coefficients(_design(S[ok]), values[ok])
-    H = np.zeros((6, 6))
-    H[_IU] = coef[7:]
-    # q_ij s_i s_j with i < j is H_ij s_i s_j / 2 counted twice; q_ii s_i² is H_ii s_i² / 2
-    H = H + H.T
-    return np.asarray(coef[1:7], dtype=np.float64), H
+    return _gradient_hessian(_coefficients(S, values))
 
 
 @dataclass(frozen=True)
@@ -94,9 +100,10 @@ def ridge_scan(
     nothing scored higher than it.
     """
     fit = _fit_about(f, chart, rng, radius, samples, half_width, refine)
-    if fit.H is None:
+    if fit.coef is None:
         return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations)
-    _, V = np.linalg.eigh(fit.H)  # ascending: the flattest directions (least negative) last
+    # ascending: the flattest directions (least negative) last
+    _, V = np.linalg.eigh(_gradient_hessian(fit.coef)[1])
     t = np.arange(-half_width, half_width + 0.5 * step, step)
     t = t[np.abs(t) > 0.5 * step]  # the origin is scored already
     line = np.vstack([t[:, None] * V[:, -1 - i][None] for i in range(directions)])
@@ -136,15 +143,16 @@ def quadratic_peak(
     28 finite samples) or the point scores non-finite (outside the search's bounds).
     """
     fit = _fit_about(f, chart, rng, radius, samples, half_width, True)
-    if fit.H is None or fit.g is None:
+    if fit.coef is None:
         return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations)
-    w, V = np.linalg.eigh(fit.H)
+    w, V = np.linalg.eigh(_gradient_hessian(fit.coef)[1])
+    cov = _coefficient_covariance(fit.fitted, fit.fitted_values, fit.coef)
     s = np.zeros(6)
     for i in range(1, directions + 1):
         v = V[:, -i]
         if w[-i] >= 0:
             continue
-        t, se = _top_along(fit.fitted, fit.fitted_values, v)
+        t, se = _top_along(fit.coef, cov, v)
         # the samples' half-width along v, were they uniform along it (their extreme
         # ones reach a box's corners, where the fit has the fewest samples)
         width = np.sqrt(3.0 * float(np.mean((fit.fitted @ v) ** 2)))
@@ -162,42 +170,45 @@ def quadratic_peak(
 _TOP_SE = 2.0
 
 
-def _top_along(S: F64, values: F64, v: F64) -> tuple[float, float]:
-    """The top ``t`` of the quadratic fitted to ``values`` (M,) at ``S`` (M, 6) along the
-    unit direction ``v`` (6,) through the origin, and its standard error.
-
-    Along ``v`` the fit is ``c + a t + b t² / 2`` with ``a = g·v`` and ``b = vᵀHv``, both
-    linear in the 28 coefficients; the error propagates the coefficients' least-squares
-    covariance (the residuals' variance — the statistic's bumps — times ``(XᵀX)⁻¹``)
-    through ``t = -a / b``. Needs ``b < 0`` and more than 28 samples.
-    """
+def _coefficient_covariance(S: F64, values: F64, coef: F64) -> F64:
+    """(28, 28) least-squares covariance of the coefficients ``coef`` fitted to ``values``
+    (M,) at ``S`` (M, 6): the residuals' variance (the statistic's bumps about the fit)
+    times ``(XᵀX)⁻¹``."""
     X = _design(S)
-    coef = _coefficients(X, values)
     resid = values - X @ coef
     sigma2 = float(resid @ resid) / max(X.shape[0] - X.shape[1], 1)
-    da = np.zeros(X.shape[1])
+    return np.asarray(sigma2 * np.linalg.pinv(X.T @ X), dtype=np.float64)
+
+
+def _top_along(coef: F64, cov: F64, v: F64) -> tuple[float, float]:
+    """The top ``t`` along the unit direction ``v`` (6,) through the origin of the quadratic
+    with coefficients ``coef`` (28,), and its standard error from their covariance ``cov``.
+
+    Along ``v`` the fit is ``c + a t + b t² / 2`` with ``a = g·v`` and ``b = vᵀHv``, both
+    linear in the coefficients; the error propagates ``cov`` through ``t = -a / b``. Needs
+    ``b < 0``.
+    """
+    da = np.zeros(coef.shape[0])
     da[1:7] = v
-    db = np.zeros(X.shape[1])
+    db = np.zeros(coef.shape[0])
     db[7:] = 2.0 * v[_IU[0]] * v[_IU[1]]  # q_ij s_i s_j along v: vᵀHv = 2 sum q_ij v_i v_j
     a, b = float(da @ coef), float(db @ coef)
     t = -a / b
     J = -(da + t * db) / b
-    cov = sigma2 * np.linalg.pinv(X.T @ X)
     return t, float(np.sqrt(max(float(J @ cov @ J), 0.0)))
 
 
 @dataclass(frozen=True)
 class _Fit:
     """The samples about a chart's origin and the quadratic fitted to them: the origin's
-    value, the samples' (M_i, 6) coordinates and (M_i,) values per batch, the fit's gradient
-    (6,) and Hessian (6, 6) at the origin (``None`` when it failed), the (M, 6) finite samples
-    it was fitted to and their (M,) values, and the evaluations taken."""
+    value, the samples' (M_i, 6) coordinates and (M_i,) values per batch, the fit's (28,)
+    coefficients (:func:`_design`'s columns; ``None`` when it failed), the (M, 6) finite
+    samples it was fitted to and their (M,) values, and the evaluations taken."""
 
     origin_value: float
     points: list[F64]
     values: list[F64]
-    g: F64 | None
-    H: F64 | None
+    coef: F64 | None
     fitted: F64
     fitted_values: F64
     evaluations: int
@@ -214,25 +225,25 @@ def _fit_about(
     v = np.asarray(chart.evaluate(f, np.vstack([np.zeros((1, 6)), S])), dtype=np.float64)
     points, values = [S], [v[1:]]
     try:
-        g, H = quadratic_fit(S, v[1:])
+        coef = _coefficients(S, v[1:])
     except ValueError:
-        return _Fit(float(v[0]), points, values, None, None, S, v[1:], samples + 1)
+        return _Fit(float(v[0]), points, values, None, S, v[1:], samples + 1)
     ok = np.isfinite(v[1:])
     fitted, fitted_values = S[ok], v[1:][ok]
     if refine:
-        w, V = np.linalg.eigh(H)
+        w, V = np.linalg.eigh(_gradient_hessian(coef)[1])
         r = _refined_radii(w, radius, half_width)
         S2 = (rng.uniform(-1.0, 1.0, (samples, 6)) * r) @ V.T
         v2 = np.asarray(chart.evaluate(f, S2), dtype=np.float64)
         points.append(S2)
         values.append(v2)
         try:
-            g, H = quadratic_fit(S2, v2)
+            coef = _coefficients(S2, v2)
             ok = np.isfinite(v2)
             fitted, fitted_values = S2[ok], v2[ok]
         except ValueError:
             pass  # the first fit stands
-    return _Fit(float(v[0]), points, values, g, H, fitted, fitted_values,
+    return _Fit(float(v[0]), points, values, coef, fitted, fitted_values,
                 1 + sum(p.shape[0] for p in points))
 
 
