@@ -180,6 +180,13 @@ def test_shuffled_garage_calibrates_with_the_default_mi() -> None:
     # shuffled 0.021-0.082 deg / 0.3-2.0 cm.
     assert rot < 0.1 and trans < 0.01, (rot, trans)
     assert abs(rot - rot0) < 0.05 and abs(trans - trans0) < 0.005, (rot, trans, rot0, trans0)
+    # The ridge scan stayed put, so the peak fit took the top of its fit: one evaluation
+    # more than without the peak fit, not a new fit's 482.
+    no_fit = m.calibrate(_shuffled(ds.observations), resolve_config(m, {"peak_fit": False}),
+                         None)
+    assert shuffled.diagnostics["peak_fit"] is True
+    extra = shuffled.diagnostics["evaluations"] - no_fit.diagnostics["evaluations"]
+    assert extra in (0, 1), extra
 
 
 DRIVE = "kitti_raw_2011_09_26_drive_0005_deepak3994"

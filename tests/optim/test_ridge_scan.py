@@ -197,3 +197,25 @@ def test_the_peak_fit_leaves_a_direction_without_a_top_and_a_top_out_of_bounds()
 
     r = quadratic_peak(bounded, chart, np.random.default_rng(0))
     np.testing.assert_array_equal(r.s, np.zeros(6))
+
+
+def test_the_peak_fit_takes_the_top_of_a_ridge_scans_fit_without_sampling_again() -> None:
+    # The ripple ridge with its top at the origin: the scan finds nothing higher there, and
+    # the top of its fit is what a peak fit drawing the same samples computes, bit for bit,
+    # for the one evaluation of the top instead of the fit's 241.
+    chart = PoseChart(np.eye(4))
+
+    def f(T: np.ndarray) -> np.ndarray:
+        s = np.array([chart.coords(t) for t in T])
+        t = s @ _U
+        return -0.02 * t**2 - 5.0 * np.sum((s @ _ACROSS) ** 2, axis=-1) - 0.01 * t**4
+
+    scan = ridge_scan(f, chart, np.random.default_rng(3))
+    assert scan.fit is not None and scan.fit.evaluations == 241
+    np.testing.assert_array_equal(scan.s, np.zeros(6))
+    again = quadratic_peak(f, chart, np.random.default_rng(3))
+    reused = quadratic_peak(f, chart, np.random.default_rng(99), fit=scan.fit)
+    assert np.any(reused.s)
+    np.testing.assert_array_equal(reused.s, again.s)
+    assert reused.value == again.value
+    assert (reused.evaluations, again.evaluations) == (1, 242)

@@ -106,7 +106,7 @@ from camlidar.optim.crlb import (
 )
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
-from camlidar.optim.ridge_scan import quadratic_peak, ridge_scan
+from camlidar.optim.ridge_scan import QuadraticFit, quadratic_peak, ridge_scan
 from camlidar.progress import progress
 
 __all__ = [
@@ -1051,6 +1051,8 @@ def calibrate_scan_image(
         quadratic fitted about that end (``optim.quadratic_peak``)."""
         nonlocal evals
         T1 = climb(c, T0, raw)
+        # the last ridge scan's fit when it was made about T1 (it found nothing higher)
+        fit_at_T1: QuadraticFit | None = None
         if ridge:
             # Then along the ridge as a quadratic over a wider box sees it, where the steps
             # above stop on its bumps; each move climbs again (the same rng every call, so
@@ -1061,14 +1063,19 @@ def calibrate_scan_image(
                 r_scan = ridge_scan(c, ch, rng_ridge)
                 evals += r_scan.evaluations
                 if not np.any(r_scan.s):
+                    fit_at_T1 = r_scan.fit
                     break
                 T1 = climb(c, ch.transform(r_scan.s), raw)
         if peak_fit:
             # Not climbed again: the top of the fit is the estimate, not a start (measured
             # on simulated streets, 10 scans at 414 x 125: rho_y's spread 3.2 -> 1.7 mm).
+            # After a ridge scan that stayed put, the top of its fit (about the same point;
+            # 120 samples, which gave the 240's 10-scan row in simulation) instead of a new
+            # one: a shuffled KITTI rig trial took 10.7 CPU s with a new fit, 8.9-9.8 s
+            # with this, in 481 fewer evaluations (README, "Reusing the ridge scan's fit").
             ch = PoseChart(T1)
             r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
-                                    samples=_PEAK_FIT_SAMPLES)
+                                    samples=_PEAK_FIT_SAMPLES, fit=fit_at_T1)
             evals += r_peak.evaluations
             if np.any(r_peak.s):
                 T1 = ch.transform(r_peak.s)

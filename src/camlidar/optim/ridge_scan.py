@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from camlidar.optim.pose_search import BatchObjective, PoseChart
 
-__all__ = ["RidgeScan", "quadratic_fit", "quadratic_peak", "ridge_scan"]
+__all__ = ["QuadraticFit", "RidgeScan", "quadratic_fit", "quadratic_peak", "ridge_scan"]
 
 F64 = NDArray[np.float64]
 
@@ -69,11 +69,13 @@ def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
 @dataclass(frozen=True)
 class RidgeScan:
     """The point a ridge scan or a peak fit chose: chart coordinates ``s`` (6,), its
-    ``value``, and the ``evaluations`` it took."""
+    ``value``, the ``evaluations`` it took, and the :class:`QuadraticFit` about the chart's
+    origin it came from (``None`` for a peak fit handed one)."""
 
     s: F64
     value: float
     evaluations: int
+    fit: QuadraticFit | None = None
 
 
 def ridge_scan(
@@ -101,7 +103,7 @@ def ridge_scan(
     """
     fit = _fit_about(f, chart, rng, radius, samples, half_width, refine)
     if fit.coef is None:
-        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations)
+        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations, fit)
     # ascending: the flattest directions (least negative) last
     _, V = np.linalg.eigh(_gradient_hessian(fit.coef)[1])
     t = np.arange(-half_width, half_width + 0.5 * step, step)
@@ -113,8 +115,8 @@ def ridge_scan(
     evals = fit.evaluations + line.shape[0]
     k = int(np.argmax(np.where(np.isfinite(pv), pv, -np.inf)))
     if pv[k] > fit.origin_value:
-        return RidgeScan(P[k], float(pv[k]), evals)
-    return RidgeScan(np.zeros(6), fit.origin_value, evals)
+        return RidgeScan(P[k], float(pv[k]), evals, fit)
+    return RidgeScan(np.zeros(6), fit.origin_value, evals, fit)
 
 
 def quadratic_peak(
@@ -125,6 +127,7 @@ def quadratic_peak(
     samples: int = 120,
     half_width: float = 2.5,
     directions: int = 2,
+    fit: QuadraticFit | None = None,
 ) -> RidgeScan:
     """The top of a quadratic fitted around ``chart`` along its ``directions`` flattest axes.
 
@@ -141,10 +144,17 @@ def quadratic_peak(
     steeper directions, which a local search resolves and a fit over a box this wide would
     blur. Returns that point and its value, or the origin when the fit failed (fewer than
     28 finite samples) or the point scores non-finite (outside the search's bounds).
+
+    ``fit``: a fit already made about this chart's origin (a :func:`ridge_scan`'s that
+    found nothing higher), used instead of sampling again (``rng``, ``radius``,
+    ``samples`` and ``half_width`` unused); the evaluations then count only the top's.
     """
-    fit = _fit_about(f, chart, rng, radius, samples, half_width, True)
+    own = fit is None
+    if fit is None:
+        fit = _fit_about(f, chart, rng, radius, samples, half_width, True)
+    n0 = fit.evaluations if own else 0
     if fit.coef is None:
-        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations)
+        return RidgeScan(np.zeros(6), fit.origin_value, n0)
     w, V = np.linalg.eigh(_gradient_hessian(fit.coef)[1])
     cov = _coefficient_covariance(fit.fitted, fit.fitted_values, fit.coef)
     s = np.zeros(6)
@@ -159,11 +169,11 @@ def quadratic_peak(
         if abs(t) + _TOP_SE * se <= width:
             s += t * v
     if not np.any(s):
-        return RidgeScan(s, fit.origin_value, fit.evaluations)
+        return RidgeScan(s, fit.origin_value, n0)
     value = float(np.asarray(chart.evaluate(f, s[None]), dtype=np.float64)[0])
     if not np.isfinite(value):
-        return RidgeScan(np.zeros(6), fit.origin_value, fit.evaluations + 1)
-    return RidgeScan(s, value, fit.evaluations + 1)
+        return RidgeScan(np.zeros(6), fit.origin_value, n0 + 1)
+    return RidgeScan(s, value, n0 + 1)
 
 
 # A fitted top is taken when it lies this many standard errors inside the samples' width.
@@ -199,7 +209,7 @@ def _top_along(coef: F64, cov: F64, v: F64) -> tuple[float, float]:
 
 
 @dataclass(frozen=True)
-class _Fit:
+class QuadraticFit:
     """The samples about a chart's origin and the quadratic fitted to them: the origin's
     value, the samples' (M_i, 6) coordinates and (M_i,) values per batch, the fit's (28,)
     coefficients (:func:`_design`'s columns; ``None`` when it failed), the (M, 6) finite
@@ -217,7 +227,7 @@ class _Fit:
 def _fit_about(
     f: BatchObjective, chart: PoseChart, rng: np.random.Generator, radius: float,
     samples: int, half_width: float, refine: bool,
-) -> _Fit:
+) -> QuadraticFit:
     """``samples`` points from the box ``±radius`` about the chart's origin (one batch with
     the origin), a quadratic fitted to them; with ``refine`` a second batch in a box along
     that fit's eigenvectors (``_refined_radii``) and the quadratic fitted to it instead."""
@@ -227,7 +237,7 @@ def _fit_about(
     try:
         coef = _coefficients(S, v[1:])
     except ValueError:
-        return _Fit(float(v[0]), points, values, None, S, v[1:], samples + 1)
+        return QuadraticFit(float(v[0]), points, values, None, S, v[1:], samples + 1)
     ok = np.isfinite(v[1:])
     fitted, fitted_values = S[ok], v[1:][ok]
     if refine:
@@ -243,7 +253,7 @@ def _fit_about(
             fitted, fitted_values = S2[ok], v2[ok]
         except ValueError:
             pass  # the first fit stands
-    return _Fit(float(v[0]), points, values, coef, fitted, fitted_values,
+    return QuadraticFit(float(v[0]), points, values, coef, fitted, fitted_values,
                 1 + sum(p.shape[0] for p in points))
 
 
