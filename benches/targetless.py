@@ -422,6 +422,7 @@ def sim_study(
     image_scale: int = 1,
     extra: dict[str, Any] | None = None,
     lidar: str = "hdl64e",
+    reflectivity_noise: float = 0.03,
 ) -> list[dict[str, Any]]:
     """Error spread against the reported uncertainty on a pool of simulated streets.
 
@@ -440,7 +441,8 @@ def sim_study(
     third of the angle at scale 3, as on KITTI. ``extra``: method options set on top of the
     defaults. ``lidar``: the simulated head (``hdl64e``; ``hdl32e``: 32 lines 4/3 deg apart;
     or ``vlp16``: 16 lines 2 deg apart, 0.2 deg azimuth steps, 3 cm range noise; the same
-    streets).
+    streets). ``reflectivity_noise``: the lidar's reflectivity noise (std, reflectivity in
+    [0, 1]; the simulator's default 0.03; 0 for none), to tell its share of the error.
 
     NEES = e^T C^-1 e with C the reported covariance (the CRLB of independent votes times
     the inflation tau); 6 expected, 95 % of trials below 12.59 when C is honest.
@@ -449,6 +451,8 @@ def sim_study(
     """
     if image_scale < 1:
         raise SystemExit(f"--image-scale: expected an integer >= 1, got {image_scale}")
+    if not 0.0 <= reflectivity_noise <= 1.0:
+        raise SystemExit(f"--reflectivity-noise: expected 0 .. 1, got {reflectivity_noise:g}")
     rows = []
     t0 = time.perf_counter()
     pool = [
@@ -458,6 +462,8 @@ def sim_study(
     ]
     print(f"  {n_scenes} streets x {pool_scans} stops ray cast in {time.perf_counter() - t0:.0f} s",
           flush=True)
+    # The same ray cast and stops at any reflectivity noise (the draws then differ).
+    pool = [dataclasses.replace(p, reflectivity_noise=float(reflectivity_noise)) for p in pool]
     for n in scans:
         if not 1 <= n <= pool_scans:
             raise SystemExit(f"--scans: 1..{pool_scans}, got {n}")
@@ -553,6 +559,8 @@ def main() -> int:
                     help="simulated images (a) at this multiple of 414x125 (3: KITTI's 1242x375)")
     ap.add_argument("--lidar", default="hdl64e", choices=HEADS,
                     help="(a): the simulated lidar head")
+    ap.add_argument("--reflectivity-noise", type=float, default=0.03,
+                    help="(a): the lidar's reflectivity noise, std in [0, 1] units (0.03; 0: none)")
     ap.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                     help="a method option on top of the defaults (every variant, both studies), "
                          "read as the calibrate command's KEY=VALUE, e.g. "
@@ -601,8 +609,10 @@ def main() -> int:
             out["sim"] = sim_study(
                 sim_trials, scans, args.stats.split(","), streets, pool_scans, keep,
                 image_scale=args.image_scale, extra=extra, lidar=args.lidar,
+                reflectivity_noise=args.reflectivity_noise,
             )
             out["lidar"] = args.lidar
+            out["reflectivity_noise"] = args.reflectivity_noise
     out["load_average_end"] = os.getloadavg()[0]
     print(f"load average at end: {out['load_average_end']:.1f}")
     out_path.write_text(json.dumps(out, indent=1))
