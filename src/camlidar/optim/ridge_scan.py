@@ -69,8 +69,9 @@ def quadratic_fit(S: F64, values: F64) -> tuple[F64, F64]:
 @dataclass(frozen=True)
 class RidgeScan:
     """The point a ridge scan or a peak fit chose: chart coordinates ``s`` (6,), its
-    ``value``, the ``evaluations`` it took, and the :class:`QuadraticFit` about the chart's
-    origin it came from (``None`` for a peak fit handed one)."""
+    ``value``, the ``evaluations`` it took, and, from a ridge scan, the
+    :class:`QuadraticFit` about the chart's origin it scanned along (``None`` from a peak
+    fit)."""
 
     s: F64
     value: float
