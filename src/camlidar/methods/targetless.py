@@ -1052,7 +1052,6 @@ def calibrate_scan_image(
         nonlocal evals
         T1 = climb(c, T0, raw)
         # the last ridge scan's fit when it was made about T1 (it found nothing higher)
-        # and did not fail
         fit_at_T1: QuadraticFit | None = None
         if ridge:
             # Then along the ridge as a quadratic over a wider box sees it, where the steps
@@ -1064,8 +1063,7 @@ def calibrate_scan_image(
                 r_scan = ridge_scan(c, ch, rng_ridge)
                 evals += r_scan.evaluations
                 if not np.any(r_scan.s):
-                    if r_scan.fit is not None and r_scan.fit.coef is not None:
-                        fit_at_T1 = r_scan.fit
+                    fit_at_T1 = r_scan.fit
                     break
                 T1 = climb(c, ch.transform(r_scan.s), raw)
         if peak_fit:

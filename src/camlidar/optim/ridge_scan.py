@@ -148,12 +148,13 @@ def quadratic_peak(
 
     ``fit``: a fit already made about this chart's origin (a :func:`ridge_scan`'s that
     found nothing higher), used instead of sampling again (``rng``, ``radius``,
-    ``samples`` and ``half_width`` unused); the evaluations then count only the top's.
+    ``samples`` and ``half_width`` unused) unless it failed; the evaluations then count
+    only the top's.
     """
-    own = fit is None
-    if fit is None:
+    n0 = 0
+    if fit is None or fit.coef is None:
         fit = _fit_about(f, chart, rng, radius, samples, half_width, True)
-    n0 = fit.evaluations if own else 0
+        n0 = fit.evaluations
     if fit.coef is None:
         return RidgeScan(np.zeros(6), fit.origin_value, n0)
     w, V = np.linalg.eigh(_gradient_hessian(fit.coef)[1])
