@@ -175,4 +175,14 @@ def test_the_peak_fit_ends_on_the_top_of_the_ridge_not_on_a_bump() -> None:
         e_end = se3.se3_log(T_end @ se3.inverse(ds.truth.primary.T))
         assert e_end[1] < -2e-3 and 0.9e-3 < e_fit[1] < 2e-3, (e_end[:3], e_fit[:3])
         rho_y_fit.append(e_fit[1])
+        # A box half as wide along the flat axes (measured: rho_y -1.24 and -0.46 mm, phi_x
+        # -0.001 and +0.001 deg, against +1.39 / +1.46 mm and +0.014 / +0.012 deg): nearer
+        # the truth along the ridge, resolved without the default box's fallback.
+        narrow = m.calibrate(obs, resolve_config(m, {"global_search": False,
+                                                     "peak_fit_half_width": 1.25}), None)
+        assert narrow.diagnostics["peak_fit_fallbacks"] == 0
+        assert fitted.diagnostics["peak_fit_fallbacks"] == 0
+        e_narrow = se3.se3_log(narrow.primary.T @ se3.inverse(ds.truth.primary.T))
+        assert abs(e_narrow[1]) < 1.5e-3 and e_narrow[1] < e_fit[1] - 1e-3, e_narrow[:3]
+        assert abs(np.degrees(e_narrow[3])) < 0.005 < np.degrees(e_fit[3]), e_narrow[3:]
     assert abs(rho_y_fit[0] - rho_y_fit[1]) < 0.3e-3

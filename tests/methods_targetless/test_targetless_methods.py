@@ -124,6 +124,9 @@ def test_typed_errors(garage) -> None:  # type: ignore[no-untyped-def]
     for bad, words in (({"global_step_cm": 0.0}, "global_step_cm"),
                        ({"fov_margin_deg": -5.0}, "fov_margin_deg"),
                        ({"seed": -1}, r"'seed' of 'mi': expected a value in \[0, inf\)"),
+                       ({"peak_fit_half_width": 3.0},
+                        r"'peak_fit_half_width' of 'mi': expected a value in \[0.5, 2.5\]"),
+                       ({"peak_fit_half_width": 0.25}, "peak_fit_half_width"),
                        ({"contrast_px": float("nan")}, "'contrast_px' of 'mi' is NaN"),
                        ({"blur_levels_px": [1.0, 1e7]}, "each blur 0 .. 100 px")):
         with pytest.raises(InputFormatError, match=words):

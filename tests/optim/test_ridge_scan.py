@@ -154,6 +154,7 @@ def test_the_peak_fit_finds_a_quadratic_top_along_the_flat_axes_exactly() -> Non
                        np.random.default_rng(0))
     np.testing.assert_allclose(r.s, flat, atol=1e-8)
     assert r.evaluations == 1 + 120 + 120 + 1  # the origin, two fits, the top
+    assert r.resolved == 2
     r0 = quadratic_peak(_quadratic(chart, A, flat), chart, np.random.default_rng(0))
     np.testing.assert_allclose(r0.s, flat, atol=1e-8)
     assert abs(r0.value - 0.3) < 1e-12
@@ -187,6 +188,7 @@ def test_the_peak_fit_leaves_a_direction_without_a_top_and_a_top_out_of_bounds()
     top = 1.2 * V[:, 4] - 0.8 * V[:, 5]
     r = quadratic_peak(_quadratic(chart, A, top), chart, np.random.default_rng(0))
     np.testing.assert_allclose(r.s, 1.2 * V[:, 4], atol=1e-8)
+    assert r.resolved == 1
     # the top scores -inf (outside the search's bounds): the origin stays
     f = _quadratic(chart, A, top)
 
@@ -197,6 +199,37 @@ def test_the_peak_fit_leaves_a_direction_without_a_top_and_a_top_out_of_bounds()
 
     r = quadratic_peak(bounded, chart, np.random.default_rng(0))
     np.testing.assert_array_equal(r.s, np.zeros(6))
+    assert r.resolved == 0  # not taken
+    # a top 2 units out along the flattest direction lies outside a box of half-width 1
+    # (not resolved there) and inside the default 2.5
+    A = V @ np.diag([10.0, 8.0, 6.0, 4.0, 0.05, 0.02]) @ V.T
+    far = 2.0 * V[:, 5]
+    narrow = quadratic_peak(_quadratic(chart, A, far), chart, np.random.default_rng(0),
+                            half_width=1.0)
+    wide = quadratic_peak(_quadratic(chart, A, far), chart, np.random.default_rng(0))
+    assert narrow.resolved == 1 and wide.resolved == 2
+    np.testing.assert_allclose(wide.s, far, atol=1e-8)
+
+
+def test_a_narrower_box_puts_the_top_of_a_skewed_peak_nearer_its_own() -> None:
+    # Along the ridge -0.02 t^2 + 0.004 t^3, whose top is at t = 0: a quadratic fitted
+    # over a box of half-width h takes the cubic as a slope of about 0.6 h^2 times its
+    # coefficient, so its top moves out by about 0.06 h^2 units (0.38 at the default 2.5,
+    # 0.09 at 1.25).
+    chart = PoseChart(np.eye(4))
+
+    def f(T: np.ndarray) -> np.ndarray:
+        s = np.array([chart.coords(t) for t in T])
+        t = s @ _U
+        return -0.02 * t**2 + 0.004 * t**3 - 5.0 * np.sum((s @ _ACROSS) ** 2, axis=-1)
+
+    tops = {}
+    for h in (2.5, 1.25):
+        r = quadratic_peak(f, chart, np.random.default_rng(0), samples=240, half_width=h)
+        assert r.resolved >= 1
+        tops[h] = float(r.s @ _U)
+    for h, top in tops.items():
+        assert abs(top - 0.06 * h**2) < 0.15 * 0.06 * h**2, tops
 
 
 def test_the_peak_fit_takes_the_top_of_a_ridge_scans_fit_without_sampling_again() -> None:

@@ -122,6 +122,10 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
+# The peak fit's box along the flat axes by default, chart units (the optim.ridge_scan
+# default; README "The fitted peak")
+_PEAK_FIT_HALF_WIDTH = 2.5
+
 DEFAULTS: dict[str, Any] = {
     "bins": 64,
     "contrast_px": 6.0,
@@ -198,6 +202,10 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # false, or None (or "auto"), the default: off where the laser lines lie more than
     # _SPARSE_LINES_PX apart in the images, on otherwise
     "peak_fit": None,
+    # the peak fit's box along the flat axes, chart units (1 cm / 0.1 deg); a narrower one
+    # is fitted first and the default box only where it leaves a flat direction's top
+    # unresolved (README, "A narrower box with a fallback")
+    "peak_fit_half_width": _PEAK_FIT_HALF_WIDTH,
     # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
     # apart in the images (a 16-line head on a large image), blur levels of a half and a
     # quarter of their spacing first (README, "A 16-line head")
@@ -232,6 +240,8 @@ RANGES: dict[str, str] = {
     "rolling_shutter_s": f"[0, {MAX_READOUT_S}]",
     "clock_offset_bound_s": "(0, 1]",
     "rolling_shutter_bound_s": f"(0, {MAX_READOUT_S}]",
+    # below half a unit the box holds little more than the bumps
+    "peak_fit_half_width": f"[0.5, {_PEAK_FIT_HALF_WIDTH}]",
 }
 QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
 
@@ -831,6 +841,8 @@ def calibrate_scan_image(
     # (25 px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
     # (README, "The fitted peak")
     peak_fit = _auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
+    peak_half_width = float(config.get("peak_fit_half_width", _PEAK_FIT_HALF_WIDTH))
+    peak_fallbacks = 0
     _bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
@@ -1049,7 +1061,7 @@ def calibrate_scan_image(
         (``optim.ridge_scan``), each higher point found climbed again (at most
         _RIDGE_ROUNDS); with ``peak_fit`` (option ``peak_fit``) then the top of the
         quadratic fitted about that end (``optim.quadratic_peak``)."""
-        nonlocal evals
+        nonlocal evals, peak_fallbacks
         T1 = climb(c, T0, raw)
         # the last ridge scan's fit when it was made about T1 (it found nothing higher)
         fit_at_T1: QuadraticFit | None = None
@@ -1074,9 +1086,22 @@ def calibrate_scan_image(
             # one: a shuffled KITTI rig trial took 10.7 CPU s with a new fit, 8.9-9.8 s
             # with this, in 481 fewer evaluations (README, "Reusing the ridge scan's fit").
             ch = PoseChart(T1)
-            r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
-                                    samples=_PEAK_FIT_SAMPLES, fit=fit_at_T1)
-            evals += r_peak.evaluations
+            r_peak = None
+            if peak_half_width < _PEAK_FIT_HALF_WIDTH:
+                # A narrower box first (option peak_fit_half_width): the default box's top
+                # lay further out along the ridge (README, "A narrower box with a
+                # fallback"); it stands only where it resolves both flat directions' tops.
+                r_peak = quadratic_peak(
+                    c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM, 1)),
+                    samples=_PEAK_FIT_SAMPLES, half_width=peak_half_width)
+                evals += r_peak.evaluations
+                if r_peak.resolved < 2:
+                    peak_fallbacks += 1
+                    r_peak = None
+            if r_peak is None:
+                r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
+                                        samples=_PEAK_FIT_SAMPLES, fit=fit_at_T1)
+                evals += r_peak.evaluations
             if np.any(r_peak.s):
                 T1 = ch.transform(r_peak.s)
         return T1
@@ -1309,6 +1334,9 @@ def calibrate_scan_image(
         # end (option peak_fit, auto: unless the laser lines lie far apart; histogram
         # statistics)
         "peak_fit": bool(peak_fit),
+        # with peak_fit_half_width below the default: the peak fits whose narrower box left
+        # a flat direction's top unresolved, so that the default box's fit was taken
+        "peak_fit_fallbacks": peak_fallbacks,
         # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result

@@ -71,12 +71,14 @@ class RidgeScan:
     """The point a ridge scan or a peak fit chose: chart coordinates ``s`` (6,), its
     ``value``, the ``evaluations`` it took, and, from a ridge scan, the
     :class:`QuadraticFit` about the chart's origin it scanned along (``None`` from a peak
-    fit)."""
+    fit); from a peak fit, how many of its flat directions had a top it ``resolved`` (0
+    from a ridge scan)."""
 
     s: F64
     value: float
     evaluations: int
     fit: QuadraticFit | None = None
+    resolved: int = 0
 
 
 def ridge_scan(
@@ -144,7 +146,8 @@ def quadratic_peak(
     out, 0.3-1.4 units uncertain; in simulation within 1.1, 0.01-0.03), and so are the
     steeper directions, which a local search resolves and a fit over a box this wide would
     blur. Returns that point and its value, or the origin when the fit failed (fewer than
-    28 finite samples) or the point scores non-finite (outside the search's bounds).
+    28 finite samples) or the point scores non-finite (outside the search's bounds), and
+    in ``resolved`` how many of the ``directions`` had their top taken.
 
     ``fit``: a fit already made about this chart's origin (a :func:`ridge_scan`'s that
     found nothing higher), used instead of sampling again (``rng``, ``radius``,
@@ -160,6 +163,7 @@ def quadratic_peak(
     w, V = np.linalg.eigh(_gradient_hessian(fit.coef)[1])
     cov = _coefficient_covariance(fit.fitted, fit.fitted_values, fit.coef)
     s = np.zeros(6)
+    resolved = 0
     for i in range(1, directions + 1):
         v = V[:, -i]
         if w[-i] >= 0:
@@ -170,12 +174,13 @@ def quadratic_peak(
         width = np.sqrt(3.0 * float(np.mean((fit.fitted @ v) ** 2)))
         if abs(t) + _TOP_SE * se <= width:
             s += t * v
+            resolved += 1
     if not np.any(s):
-        return RidgeScan(s, fit.origin_value, n0)
+        return RidgeScan(s, fit.origin_value, n0, resolved=resolved)
     value = float(np.asarray(chart.evaluate(f, s[None]), dtype=np.float64)[0])
     if not np.isfinite(value):
         return RidgeScan(np.zeros(6), fit.origin_value, n0 + 1)
-    return RidgeScan(s, value, n0 + 1)
+    return RidgeScan(s, value, n0 + 1, resolved=resolved)
 
 
 # A fitted top is taken when it lies this many standard errors inside the samples' width.
