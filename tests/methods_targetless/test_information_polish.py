@@ -185,4 +185,14 @@ def test_the_peak_fit_ends_on_the_top_of_the_ridge_not_on_a_bump() -> None:
         e_narrow = se3.se3_log(narrow.primary.T @ se3.inverse(ds.truth.primary.T))
         assert abs(e_narrow[1]) < 1.5e-3 and e_narrow[1] < e_fit[1] - 1e-3, e_narrow[:3]
         assert abs(np.degrees(e_narrow[3])) < 0.005 < np.degrees(e_fit[3]), e_narrow[3:]
+        if draw == 0:
+            # Compared with the default box's top (option peak_fit_agree_units): about 0.3
+            # units apart here, so within 0.1 the default's estimate stands, bit for bit,
+            # and within 1 the narrower box's.
+            for agree, expected, fallbacks in ((0.1, fitted, 1), (1.0, narrow, 0)):
+                r = m.calibrate(obs, resolve_config(m, {
+                    "global_search": False, "peak_fit_half_width": 1.25,
+                    "peak_fit_agree_units": agree}), None)
+                np.testing.assert_array_equal(r.primary.T, expected.primary.T)
+                assert r.diagnostics["peak_fit_fallbacks"] == fallbacks
     assert abs(rho_y_fit[0] - rho_y_fit[1]) < 0.3e-3

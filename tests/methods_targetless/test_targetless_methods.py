@@ -127,6 +127,7 @@ def test_typed_errors(garage) -> None:  # type: ignore[no-untyped-def]
                        ({"peak_fit_half_width": 3.0},
                         r"'peak_fit_half_width' of 'mi': expected a value in \[0.5, 2.5\]"),
                        ({"peak_fit_half_width": 0.25}, "peak_fit_half_width"),
+                       ({"peak_fit_agree_units": -0.1}, "peak_fit_agree_units"),
                        ({"contrast_px": float("nan")}, "'contrast_px' of 'mi' is NaN"),
                        ({"blur_levels_px": [1.0, 1e7]}, "each blur 0 .. 100 px")):
         with pytest.raises(InputFormatError, match=words):

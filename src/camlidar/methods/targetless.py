@@ -106,7 +106,7 @@ from camlidar.optim.crlb import (
 )
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
-from camlidar.optim.ridge_scan import QuadraticFit, quadratic_peak, ridge_scan
+from camlidar.optim.ridge_scan import QuadraticFit, RidgeScan, quadratic_peak, ridge_scan
 from camlidar.progress import progress
 
 __all__ = [
@@ -206,6 +206,10 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # is fitted first and the default box only where it leaves a flat direction's top
     # unresolved (README, "A narrower box with a fallback")
     "peak_fit_half_width": _PEAK_FIT_HALF_WIDTH,
+    # with a narrower peak_fit_half_width and this above 0: the default box is fitted too,
+    # and the narrower box's top taken only within this many chart units of its top
+    # (README, "A narrower box with a fallback"); 0: not compared
+    "peak_fit_agree_units": 0.0,
     # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
     # apart in the images (a 16-line head on a large image), blur levels of a half and a
     # quarter of their spacing first (README, "A 16-line head")
@@ -242,6 +246,7 @@ RANGES: dict[str, str] = {
     "rolling_shutter_bound_s": f"(0, {MAX_READOUT_S}]",
     # below half a unit the box holds little more than the bumps
     "peak_fit_half_width": f"[0.5, {_PEAK_FIT_HALF_WIDTH}]",
+    "peak_fit_agree_units": f"[0, {_PEAK_FIT_HALF_WIDTH}]",
 }
 QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
 
@@ -842,6 +847,7 @@ def calibrate_scan_image(
     # (README, "The fitted peak")
     peak_fit = _auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
     peak_half_width = float(config.get("peak_fit_half_width", _PEAK_FIT_HALF_WIDTH))
+    peak_agree = float(config.get("peak_fit_agree_units", 0.0))
     peak_fallbacks = 0
     _bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
@@ -1086,22 +1092,28 @@ def calibrate_scan_image(
             # one: a shuffled KITTI rig trial took 10.7 CPU s with a new fit, 8.9-9.8 s
             # with this, in 481 fewer evaluations (README, "Reusing the ridge scan's fit").
             ch = PoseChart(T1)
-            r_peak = None
+            r_narrow: RidgeScan | None = None
             if peak_half_width < _PEAK_FIT_HALF_WIDTH:
                 # A narrower box first (option peak_fit_half_width): the default box's top
                 # lay further out along the ridge (README, "A narrower box with a
-                # fallback"); it stands only where it resolves both flat directions' tops.
-                r_peak = quadratic_peak(
+                # fallback"); it stands only where it resolves both flat directions' tops
+                # (and, with peak_fit_agree_units, lies near the default box's top).
+                r_narrow = quadratic_peak(
                     c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM, 1)),
                     samples=_PEAK_FIT_SAMPLES, half_width=peak_half_width)
-                evals += r_peak.evaluations
-                if r_peak.resolved < 2:
-                    peak_fallbacks += 1
-                    r_peak = None
-            if r_peak is None:
+                evals += r_narrow.evaluations
+                if r_narrow.resolved < 2:
+                    r_narrow = None
+            if r_narrow is not None and peak_agree <= 0.0:
+                r_peak = r_narrow
+            else:
                 r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
                                         samples=_PEAK_FIT_SAMPLES, fit=fit_at_T1)
                 evals += r_peak.evaluations
+                if r_narrow is not None and np.linalg.norm(r_narrow.s - r_peak.s) <= peak_agree:
+                    r_peak = r_narrow
+                elif peak_half_width < _PEAK_FIT_HALF_WIDTH:
+                    peak_fallbacks += 1
             if np.any(r_peak.s):
                 T1 = ch.transform(r_peak.s)
         return T1
@@ -1335,7 +1347,8 @@ def calibrate_scan_image(
         # statistics)
         "peak_fit": bool(peak_fit),
         # with peak_fit_half_width below the default: the peak fits whose narrower box left
-        # a flat direction's top unresolved, so that the default box's fit was taken
+        # a flat direction's top unresolved (or, with peak_fit_agree_units, lay further
+        # from the default box's top), so that the default box's fit was taken
         "peak_fit_fallbacks": peak_fallbacks,
         # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
