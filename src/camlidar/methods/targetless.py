@@ -122,8 +122,7 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
-# The peak fit's box along the flat axes by default, chart units (the optim.ridge_scan
-# default; README "The fitted peak")
+# The peak fit's box along the flat axes by default, chart units (README "The fitted peak")
 _PEAK_FIT_HALF_WIDTH = 2.5
 
 DEFAULTS: dict[str, Any] = {
@@ -847,6 +846,7 @@ def calibrate_scan_image(
     # (README, "The fitted peak")
     peak_fit = _auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
     peak_half_width = float(config.get("peak_fit_half_width", _PEAK_FIT_HALF_WIDTH))
+    narrow_box = peak_half_width < _PEAK_FIT_HALF_WIDTH
     peak_agree = float(config.get("peak_fit_agree_units", 0.0))
     peak_fallbacks = 0
     _bool_option(config, "rough_guess_check")
@@ -1093,7 +1093,7 @@ def calibrate_scan_image(
             # with this, in 481 fewer evaluations (README, "Reusing the ridge scan's fit").
             ch = PoseChart(T1)
             r_narrow: RidgeScan | None = None
-            if peak_half_width < _PEAK_FIT_HALF_WIDTH:
+            if narrow_box:
                 # A narrower box first (option peak_fit_half_width): the default box's top
                 # lay further out along the ridge (README, "A narrower box with a
                 # fallback"); it stands only where it resolves both flat directions' tops
@@ -1108,11 +1108,12 @@ def calibrate_scan_image(
                 r_peak = r_narrow
             else:
                 r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
-                                        samples=_PEAK_FIT_SAMPLES, fit=fit_at_T1)
+                                        samples=_PEAK_FIT_SAMPLES,
+                                        half_width=_PEAK_FIT_HALF_WIDTH, fit=fit_at_T1)
                 evals += r_peak.evaluations
                 if r_narrow is not None and np.linalg.norm(r_narrow.s - r_peak.s) <= peak_agree:
                     r_peak = r_narrow
-                elif peak_half_width < _PEAK_FIT_HALF_WIDTH:
+                elif narrow_box:
                     peak_fallbacks += 1
             if np.any(r_peak.s):
                 T1 = ch.transform(r_peak.s)
