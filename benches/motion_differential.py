@@ -187,7 +187,7 @@ def main() -> int:
                     help="comma-separated fine smoothing scales (px) for the reference and "
                          "every variant, e.g. 3,2,1 (default: the method's)")
     ap.add_argument("--scene-seed", type=int, default=11,
-                    help="seed of the simulated room and motion (default 11, the README's)")
+                    help="seed of the simulated room and motion (default 11, docs/motion.md's)")
     ap.add_argument("--crlb", action="store_true",
                     help="only the Cramér–Rao bound per scene at 1 and 3 px smoothing")
     args = ap.parse_args()

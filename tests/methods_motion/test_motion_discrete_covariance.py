@@ -91,7 +91,7 @@ def test_lag_window_grows_with_errors_shared_by_neighbouring_clusters():
     the neighbouring cluster's: the lag window grows the covariance and lowers the NEES of
     the first-frame sandwich; with independent errors it leaves both about as they were.
     (Fitted scores sum to zero, so a lag window recovers only part of a shared error; in the
-    joint solve the fiducial steps absorb most of it, see the README.)"""
+    joint solve the fiducial steps absorb most of it, see docs/motion.md.)"""
     Bc = np.eye(2)
     out = {}
     for shared in (0.0, 0.6):

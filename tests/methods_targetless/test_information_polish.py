@@ -83,7 +83,7 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     # the axis search ends 0.40 units short of the statistic's peak along the ridge (a unit:
     # 8.6 mm down and 0.051 deg of pitch, which keeps points 10 m deep in place); the
     # principal-axis rounds end 0.03 units from it. That peak is the statistic's own, 3.1
-    # mm / 0.024 deg out along the ridge from the truth (the README's ridge offset).
+    # mm / 0.024 deg out along the ridge from the truth (the ridge offset in docs/targetless.md).
     ds = draw_spinning_lidar(spinning_lidar_scene(10003, scene="street", n_scans=10,
                                                   width=414, height=125), 1)
     obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)

@@ -1,6 +1,6 @@
 """The sweep's motion in simulation, where the truth is exact: a turn through each sweep
-moves `mi`'s optimum along the optical axis (as in KITTI drive 0005's turns, README "Which
-frames"), and deskewing with the known motion takes it back to the truth."""
+moves `mi`'s optimum along the optical axis (as in KITTI drive 0005's turns, docs/targetless.md
+"Which frames"), and deskewing with the known motion takes it back to the truth."""
 
 from __future__ import annotations
 

@@ -11,8 +11,8 @@ from camlidar.methods.registry import get_method, resolve_config
 from camlidar.methods.targetless import sparse_lines_levels
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
-# Three times the per-axis sample std of 40 trials at 10 scans (README, "A 16-line head":
-# rho 1.7, 3.4, 1.9 mm, phi 0.018, 0.006, 0.008 deg; the largest is rho_y / phi_x, the
+# Three times the per-axis sample std of 40 trials at 10 scans (docs/targetless.md, "A 16-line
+# head": rho 1.7, 3.4, 1.9 mm, phi 0.018, 0.006, 0.008 deg; the largest is rho_y / phi_x, the
 # coupled translation-down / pitch ridge).
 BOUND_MM = np.array([5.2, 10.3, 5.8])
 BOUND_DEG = np.array([0.054, 0.018, 0.024])
@@ -44,14 +44,14 @@ def test_sixteen_lines_with_and_without_rings() -> None:
 def test_lines_far_apart_in_a_large_image_get_coarse_blur_levels() -> None:
     # 1242 x 375: the lines lie 25 px apart, so the search starts with blur levels of a
     # half and a quarter of that. Bounds: three times the 40-trial sample std at 10 scans
-    # (README: 1.6, 2.5, 1.1 mm / 0.011, 0.004, 0.006 deg), times sqrt(10 / 6).
+    # (docs/targetless.md: 1.6, 2.5, 1.1 mm / 0.011, 0.004, 0.006 deg), times sqrt(10 / 6).
     ds = simulate_spinning_lidar(1, scene="street", n_scans=6, width=1242, height=375,
                                  lidar="vlp16")
     m = get_method("mi")
     res = m.calibrate(ds.observations, resolve_config(m, {}), None)
     assert abs(res.diagnostics["line_spacing_px"] - 25.38) < 0.05
     assert res.diagnostics["blur_levels_px"] == [12.7, 6.3, 1.0, 0.0]
-    # and the estimate stays the search's end (option peak_fit, auto; README "The fitted
+    # and the estimate stays the search's end (option peak_fit, auto; docs/targetless.md "The fitted
     # peak": here the fitted top lay 2 mm out along the ridge)
     assert res.diagnostics["peak_fit"] is False
     xi = se3.se3_log(res.primary.T @ se3.inverse(ds.truth.primary.T))

@@ -372,8 +372,8 @@ _MAX_NEIGHBOUR_RAD = math.radians(2.0)
 # points, not the next line's a little along. Below and above lie within atan(1/0.6) = 59
 # deg of its column, as wide as the lines' rule (the nearest point within 0.5 deg of
 # azimuth on the next line, about 0.4 deg away on a 64-line head, whose lasers also sit at
-# different azimuths). On shuffled KITTI drive 0005 (README) 59 deg gave 8-10 / 10 within
-# 0.5 deg / 5 cm over mi, nid, chi2, one camera and the rig, 18 deg 7-9 / 10, 45 deg 8 / 10.
+# different azimuths). On shuffled KITTI drive 0005 (docs/targetless.md) 59 deg gave 8-10 / 10
+# within 0.5 deg / 5 cm over mi, nid, chi2, one camera and the rig, 18 deg 7-9 / 10, 45 deg 8 / 10.
 _ALONG_RATIO = 3.0
 _ACROSS_RATIO = 0.6
 

@@ -4,7 +4,7 @@ A spinning lidar reports each point in its frame at the point's own firing time.
 vehicle drives and turns, one revolution (0.1 s at 10 Hz) is therefore not a snapshot: a
 turn at ``yaw_rate`` scales the sweep's azimuths by ``1 + yaw_rate * T / 2pi`` (clockwise
 sweep), which a lidar-camera extrinsic mimics with a shift along the camera's optical axis
-(4-6 cm in the turns of KITTI drive 0005; README, "Which frames").
+(4-6 cm in the turns of KITTI drive 0005; docs/targetless.md, "Which frames").
 
 Two ways to undo it: :func:`deskew_to_forward` from a planar speed and yaw rate and each
 point's azimuth (KITTI raw, whose clouds carry no per-point times), and

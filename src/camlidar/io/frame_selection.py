@@ -21,8 +21,8 @@ from camlidar.errors import InputFormatError
 __all__ = ["DEFAULT_MAX_FRAMES", "frames_note", "parse_index_list", "select_frames"]
 
 # The frames used when neither frames nor max_frames is given, spread over the recording
-# (README, "Which frames": 10-20 frames spread over a drive reach the targets; every frame
-# of a long drive or bag would cost minutes and gigabytes for nothing).
+# (docs/targetless.md, "Which frames": 10-20 frames spread over a drive reach the targets; every
+# frame of a long drive or bag would cost minutes and gigabytes for nothing).
 DEFAULT_MAX_FRAMES = 20
 
 
@@ -57,8 +57,8 @@ def select_frames(options: Mapping[str, Any], n: int,
     select (all of them by default; at most ``default_max`` when neither option is given).
 
     ``max_frames`` spreads over the selection, first and last kept: views that differ fix
-    the extrinsic better than as many consecutive ones (README, "Which frames": ten frames
-    from one half of KITTI drive 0005 3-10 of 10 trials within 0.5 deg / 5 cm, ten spread
+    the extrinsic better than as many consecutive ones (docs/targetless.md, "Which frames": ten
+    frames from one half of KITTI drive 0005 3-10 of 10 trials within 0.5 deg / 5 cm, ten spread
     over the whole drive 9-10).
     """
     frames = (parse_index_list(options["frames"], n, "frames") if "frames" in options

@@ -369,7 +369,7 @@ def _select(
     if n == 0:
         raise InputFormatError(f"{where}: no Velodyne scans found")
     # A full raw drive has hundreds of frames (3 GB of float images for 1000 at two
-    # cameras); 20 spread over it reach the accuracy targets (README, "Which frames").
+    # cameras); 20 spread over it reach the accuracy targets (docs/targetless.md, "Which frames").
     frames = select_frames(options, n, DEFAULT_MAX_FRAMES)
     cam_opt = options.get("cameras", options.get("camera", 2))
     cams = parse_index_list(cam_opt, 4, "cameras")
@@ -503,8 +503,8 @@ def read_kitti_raw(
         if deskew:
             # KITTI triggers the cameras when the lidar faces forward; the images' own stamps
             # come about 10 ms later and are not the exposure (deskewing to them moved the
-            # fitted extrinsic 4-8 cm along the optical axis, README). The HDL-64E sweeps
-            # clockwise seen from above.
+            # fitted extrinsic 4-8 cm along the optical axis, docs/targetless.md). The HDL-64E
+            # sweeps clockwise seen from above.
             # the frame's OXTS record, read once: forward speed vf and yaw rate wz for the
             # deskew, all of it for the lidar's velocity
             rec = _oxts_record(drive, int(stem), 20)

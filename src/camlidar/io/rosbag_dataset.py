@@ -26,7 +26,7 @@ method's kind). Options (all strings unless noted):
     or of a frame tied to it, with which every sweep is deskewed to its image's time
     (camera 0's) from its points' own times
     (:func:`~camlidar.data.sweep_motion.deskew_with_trajectory`) — a turn during the sweep
-    otherwise moves the calibration along the optical axis (README, "Which frames"); a
+    otherwise moves the calibration along the optical axis (docs/targetless.md, "Which frames"); a
     rig's further cameras get the lidar's motion from camera 0's image time to theirs
     (``ScanImageFrame.T_lidar_at_image``), and every camera the lidar's velocity at its
     image time (``ScanImageFrame.lidar_twist_at_image``, from the same poses:

@@ -59,7 +59,7 @@ With three or more ``sigmas`` the finest fit starts from the result of every coa
 (``finest_from_every_scale``, default on; off: from the last only) and keeps the lowest
 objective; ``finest_restarts_deg`` adds starts turned by each angle about +-x, +-y, +-z from
 the last coarser result (default none).
-Basins and times per scene are in the README (benches/motion_differential.py).
+Basins and times per scene are in docs/motion.md (benches/motion_differential.py).
 The robust loss (``loss``, ``f_scale``) is applied by transforming the rows
 (``sign(r) sqrt(rho)``) so that a Gaussian prior on the translation (``translation_prior_m``
 about the initial guess, default 5 cm; 0 for none) stays quadratic: the flow

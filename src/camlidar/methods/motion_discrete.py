@@ -96,10 +96,10 @@ DEFAULTS: dict[str, Any] = {
     "track_max_residual": None,
     # Refine every track under an affine patch warp (track_features(affine=True)): follows
     # the shear and scale between views that translational patches cannot; about 3x the
-    # tracking time. Off: not better on every seed (README).
+    # tracking time. Off: not better on every seed (docs/motion.md).
     "track_affine": False,
     # None, or a radius r (px): re-fit every track under the patch warp that its neighbours'
-    # flow within ~r px gives (track_features(local_affine_px=r)). Off: README.
+    # flow within ~r px gives (track_features(local_affine_px=r)). Off: docs/motion.md.
     "track_local_affine": None,
     # Robust loss of the joint solve's epipolar distances ("huber" or "cauchy") and its
     # threshold / scale in standard deviations of a pair's distances.

@@ -106,7 +106,13 @@ from camlidar.optim.crlb import (
 )
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
-from camlidar.optim.ridge_scan import QuadraticFit, RidgeScan, quadratic_peak, ridge_scan
+from camlidar.optim.ridge_scan import (
+    HALF_WIDTH,
+    QuadraticFit,
+    RidgeScan,
+    quadratic_peak,
+    ridge_scan,
+)
 from camlidar.progress import progress
 
 __all__ = [
@@ -122,8 +128,9 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
-# The peak fit's box along the flat axes by default, chart units (README "The fitted peak")
-_PEAK_FIT_HALF_WIDTH = 2.5
+# The peak fit's box along the flat axes by default, chart units (docs/targetless.md "The fitted
+# peak"): the ridge scan's reach
+_PEAK_FIT_HALF_WIDTH = HALF_WIDTH
 
 DEFAULTS: dict[str, Any] = {
     "bins": 64,
@@ -189,29 +196,29 @@ HISTOGRAM_DEFAULTS: dict[str, Any] = {
     # with information_polish: then scan the ridge along the flattest axes of a quadratic
     # fitted to the statistic around the end (optim.ridge_scan), where the bumps stop the
     # steps above. true / false, or None (or "auto"), the default: on for clouds without
-    # laser lines (the angular contrast grid), off otherwise (README). On KITTI drive 0005
-    # in firing order it was no closer to the reference for 31 % more CPU time (in
+    # laser lines (the angular contrast grid), off otherwise (docs/targetless.md). On KITTI drive
+    # 0005 in firing order it was no closer to the reference for 31 % more CPU time (in
     # simulation, 10 scans at 414 x 125, rho_y's std 2.06 -> 1.64 CRLB); on the same frames
     # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
     "ridge_scan": None,
     # the estimate is the top of a quadratic fitted to the statistic about the final
     # search's end, along its two flattest axes (optim.quadratic_peak): on the flat ridge
     # the search ends on one of the statistic's bumps, and the best bump is a noisier
-    # estimate than the top of the peak they sit on (README, "The fitted peak"). true /
+    # estimate than the top of the peak they sit on (docs/targetless.md, "The fitted peak"). true /
     # false, or None (or "auto"), the default: off where the laser lines lie more than
     # _SPARSE_LINES_PX apart in the images, on otherwise
     "peak_fit": None,
     # the peak fit's box along the flat axes, chart units (1 cm / 0.1 deg); a narrower one
     # is fitted first and the default box only where it leaves a flat direction's top
-    # unresolved (README, "A narrower box with a fallback")
+    # unresolved (docs/targetless.md, "A narrower box with a fallback")
     "peak_fit_half_width": _PEAK_FIT_HALF_WIDTH,
     # with a narrower peak_fit_half_width and this above 0: the default box is fitted too,
     # and the narrower box's top taken only within this many chart units of its top
-    # (README, "A narrower box with a fallback"); 0: not compared
+    # (docs/targetless.md, "A narrower box with a fallback"); 0: not compared
     "peak_fit_agree_units": 0.0,
     # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
     # apart in the images (a 16-line head on a large image), blur levels of a half and a
-    # quarter of their spacing first (README, "A 16-line head")
+    # quarter of their spacing first (docs/targetless.md, "A 16-line head")
     "sparse_lines_blur": True,
     # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
     # (needs the lidar's velocity at each image and frames at different speeds or turns)
@@ -477,14 +484,14 @@ def _frame_jackknife(
 
 
 # A frame jackknife above this (rotation deg, translation mm; root of the block's trace)
-# means the frames disagree. Measured with mi on KITTI (README): wrong results on 2-3 frames
-# 1.4-6.3 deg / 7-28 cm; right ones on 10 frames of drive 0005 0.17-0.23 deg / 2.9-6.5 cm.
+# means the frames disagree. Measured with mi on KITTI (docs/targetless.md): wrong results on 2-3
+# frames 1.4-6.3 deg / 7-28 cm; right ones on 10 frames of drive 0005 0.17-0.23 deg / 2.9-6.5 cm.
 _JACKKNIFE_DISAGREES = (0.5, 100.0)
 # Data of at most this many frames get a warning unless a jackknife found them agreeing
-# (KITTI, README: 0 of 10 trials within 0.5 deg / 5 cm on 2-3 frames, 10 of 10 on 10).
+# (KITTI, docs/targetless.md: 0 of 10 trials within 0.5 deg / 5 cm on 2-3 frames, 10 of 10 on 10).
 _FEW_FRAMES = 4
-# Below this many frames a milder advice line (KITTI drive 0005, README: frames spread over
-# its 14 s, 5 of them 7-8 of 10 trials within 0.5 deg / 5 cm, 7 of them 9-10, 10 of them 9-10).
+# Below this many frames a milder advice line (KITTI drive 0005, docs/targetless.md: frames spread
+# over its 14 s, 5 of them 7-8 of 10 trials within 0.5 deg / 5 cm, 7 of them 9-10, 10 of them 9-10).
 _ENOUGH_FRAMES = 7
 
 
@@ -518,8 +525,8 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
             "by more than the reported covariance; calibrate on 10 or more frames spread over "
             f"the recording, or check it with frame_jackknife=true ({n_frames} more runs)")
     elif jk is None and model_covariance:
-        # Measured with mi on KITTI drive 0005, 10 frames (README, frame_jackknife table):
-        # errors 1.1-2.6 cm / 0.05-0.12 deg from the reference against a reported sigma of
+        # Measured with mi on KITTI drive 0005, 10 frames (docs/targetless.md, frame_jackknife
+        # table): errors 1.1-2.6 cm / 0.05-0.12 deg from the reference against a reported sigma of
         # 1.6-2.4 mm / 0.013-0.016 deg (NEES 82-223); the jackknife brought it to 14-23. In
         # simulation the model's sigma holds (NEES about 3 at KITTI's image size).
         out.append(
@@ -529,8 +536,8 @@ def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
             f"0.015 deg; frame_jackknife=true ({n_frames} more runs) adds the frames' spread "
             "to the covariance")
     if frames_without_lines:
-        # Measured on shuffled KITTI sweeps (README): 8-10 / 10 within 0.5 deg / 5 cm, fewer
-        # within 0.2 deg / 3 cm than the same sweeps in firing order.
+        # Measured on shuffled KITTI sweeps (docs/targetless.md): 8-10 / 10 within 0.5 deg / 5 cm,
+        # fewer within 0.2 deg / 3 cm than the same sweeps in firing order.
         out.append(
             "the clouds have no laser lines to follow (no ring indices, not stored in firing "
             "order), so the contrast and the depth edges use angular neighbourhoods: if the "
@@ -577,7 +584,7 @@ _INFORMATION_ROUNDS = 3
 _RIDGE_ROUNDS = 3
 _RIDGE_STREAM = 1
 # The peak fit's rng stream, and its samples per fit (two fits; 240 measured on simulated
-# streets, README "The fitted peak")
+# streets, docs/targetless.md "The fitted peak")
 _PEAK_FIT_STREAM = 2
 _PEAK_FIT_SAMPLES = 240
 
@@ -789,8 +796,8 @@ def calibrate_scan_image(
     if sparse:
         # Laser lines far apart in the image (a 16-line head on a large image): at the
         # default blur the statistic has no slope between them, and from a 5 cm / 2 deg
-        # start the search was lost in 3 of 40 simulated trials (README, "A 16-line head").
-        # Coarser levels first widen the basin; they scale with the gap they must bridge
+        # start the search was lost in 3 of 40 simulated trials (docs/targetless.md, "A 16-line
+        # head"). Coarser levels first widen the basin; they scale with the gap they must bridge
         # (a 2 deg start error on 2 deg lines is a whole line; 4 px first still lost 1 of 40
         # at 25 px, a third of the spacing 1 of 40 with chi2, a half none).
         assert line_px is not None
@@ -837,13 +844,13 @@ def calibrate_scan_image(
     max_rad = float(np.radians(float(config["max_offset_deg"])))
     information_polish = _bool_option(config, "information_polish")
     # auto: clouds on the angular grid, where the final search stopped short of the
-    # statistic's peak next to the reference (shuffled KITTI, README)
+    # statistic's peak next to the reference (shuffled KITTI, docs/targetless.md)
     ridge = _auto_option(config, "ridge_scan", pairs.frames_without_lines > 0)
     # the scan follows the information polish, on the histogram statistics' costs only
     ridge = ridge and information_polish and statistic != "edge"
     # auto: not where the laser lines lie far apart; on a simulated VLP-16 at 1242 x 375
     # (25 px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
-    # (README, "The fitted peak")
+    # (docs/targetless.md, "The fitted peak")
     peak_fit = _auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
     peak_half_width = float(config.get("peak_fit_half_width", _PEAK_FIT_HALF_WIDTH))
     narrow_box = peak_half_width < _PEAK_FIT_HALF_WIDTH
@@ -852,7 +859,7 @@ def calibrate_scan_image(
     _bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
-    # poses, and on KITTI's 2-3-frame sets the extra starts found more of them (README).
+    # poses, and on KITTI's 2-3-frame sets the extra starts found more of them (docs/targetless.md).
     wants_check = (unc is None and bool(config.get("rough_guess_check", False))
                    and bool(config["global_search"]))
     auto = wants_check and len(obs.frames) > _FEW_FRAMES
@@ -1090,12 +1097,13 @@ def calibrate_scan_image(
             # After a ridge scan that stayed put, the top of its fit (about the same point;
             # 120 samples, which gave the 240's 10-scan row in simulation) instead of a new
             # one: a shuffled KITTI rig trial took 10.7 CPU s with a new fit, 8.9-9.8 s
-            # with this, in 481 fewer evaluations (README, "Reusing the ridge scan's fit").
+            # with this, in 481 fewer evaluations (docs/targetless.md, "Reusing the ridge scan's
+            # fit").
             ch = PoseChart(T1)
             r_narrow: RidgeScan | None = None
             if narrow_box:
                 # A narrower box first (option peak_fit_half_width): the default box's top
-                # lay further out along the ridge (README, "A narrower box with a
+                # lay further out along the ridge (docs/targetless.md, "A narrower box with a
                 # fallback"); it stands only where it resolves both flat directions' tops
                 # (and, with peak_fit_agree_units, lies near the default box's top).
                 r_narrow = quadratic_peak(
@@ -1136,7 +1144,7 @@ def calibrate_scan_image(
         """The compass search along the Fisher information's principal axes at ``T1``,
         taken again where each round ended (at most _INFORMATION_ROUNDS)."""
         nonlocal evals
-        # Measured on simulated streets (README, 10 stops at 414 x 125, 40 trials): the
+        # Measured on simulated streets (docs/targetless.md, 10 stops at 414 x 125, 40 trials): the
         # axis search ended up to 0.7 units short of the peak along the ridge; these rounds
         # took rho_y's spread from 2.17 to 1.93 mm (1.50 to 1.32 CRLB) and rho_x's from 2.52
         # to 1.82 mm, for 60-372 more evaluations (0.1-0.5 s).
@@ -1472,7 +1480,7 @@ _SUMMARIES = {
     "edge": "camera(s) + 3D lidar, no target: image edges vs lidar range discontinuities",
 }
 
-# Measured: README (targetless figures; the simulator's textures, KITTI drive 0005).
+# Measured: docs/targetless.md (the simulator's textures, KITTI drive 0005).
 _EDGE_DEMO_NOTE = (
     "the simulator's noise textures put strong image gradients everywhere, which mislead the "
     "edge score; on real streets (KITTI drive 0005, 10 frames spread over the drive) it ends "

@@ -21,11 +21,16 @@ from numpy.typing import NDArray
 
 from camlidar.optim.pose_search import BatchObjective, PoseChart
 
-__all__ = ["QuadraticFit", "RidgeScan", "quadratic_fit", "quadratic_peak", "ridge_scan"]
+__all__ = ["HALF_WIDTH", "QuadraticFit", "RidgeScan", "quadratic_fit", "quadratic_peak",
+           "ridge_scan"]
 
 F64 = NDArray[np.float64]
 
 _IU = np.triu_indices(6)
+
+# The widest box along the flattest directions, chart units: the ridge scan's reach and
+# the peak fit's second box by default (the methods' default too).
+HALF_WIDTH = 2.5
 
 
 def _design(S: F64) -> F64:
@@ -87,7 +92,7 @@ def ridge_scan(
     rng: np.random.Generator,
     radius: float = 1.5,
     samples: int = 120,
-    half_width: float = 2.5,
+    half_width: float = HALF_WIDTH,
     step: float = 0.1,
     directions: int = 2,
     refine: bool = True,
@@ -128,7 +133,7 @@ def quadratic_peak(
     rng: np.random.Generator,
     radius: float = 1.5,
     samples: int = 120,
-    half_width: float = 2.5,
+    half_width: float = HALF_WIDTH,
     directions: int = 2,
     fit: QuadraticFit | None = None,
 ) -> RidgeScan:
