@@ -395,6 +395,11 @@ def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
         # standard error of the mean error (is the bias resolved from 0?)
         "mean_err_sem_mm_deg": _axes_table(e.std(0, ddof=1) / np.sqrt(len(e)))
         if len(e) > 1 else None,
+        # the same over the streets: a street's trials share its offset of the statistic's
+        # peak, so the street means are the independent draws of that offset
+        "mean_err_sem_streets_mm_deg": _axes_table(
+            np.std(np.array(list(means.values())), 0, ddof=1) / np.sqrt(n_sc)) if n_sc > 1
+        else None,
         # the ridge: how tightly rho_y and phi_x move together, and on which side the trials lie
         "corr_rho_y_phi_x": float(np.corrcoef(e[:, 1], e[:, 3])[0, 1]) if len(e) > 2 else None,
         "frac_phi_x_positive": float(np.mean(e[:, 3] > 0)) if len(e) else None,
@@ -517,7 +522,8 @@ def sim_study(
                 f"{fmt(row['inlier_mean_mm_deg'])} std {fmt(row['inlier_std_mm_deg'])} "
                 f"NEES {row['inlier_mean_nees']}\n"
                 f"    within       {fmt(row['within_street_std_mm_deg'])}\n"
-                f"    street means {fmt(row['street_mean_std_mm_deg'])}\n"
+                f"    street means {fmt(row['street_mean_std_mm_deg'])}  the mean's sem over "
+                f"streets {fmt(row['mean_err_sem_streets_mm_deg'])}\n"
                 f"    CRLB         {fmt(row['crlb_mm_deg'])}\n"
                 f"    std / CRLB   {fmt(row['std_over_crlb'])}  mean's sem "
                 f"{fmt(row['mean_err_sem_mm_deg'])}\n"
