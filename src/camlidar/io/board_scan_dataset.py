@@ -22,9 +22,9 @@ from camlidar.data.board_scan import BoardScanObservations, BoardScanView, Check
 from camlidar.data.sensors import Image
 from camlidar.errors import InputFormatError
 from camlidar.geometry.camera import camera_from_dict, camera_to_dict
+from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
-from camlidar.io.pcd import read_pcd
 from camlidar.io.scan_image_dataset import write_pcd_binary
 
 __all__: list[str] = []
@@ -79,7 +79,7 @@ def _read(
         if not isinstance(v, Mapping) or "cloud" not in v or "image" not in v:
             raise InputFormatError(f"{where}: each view needs cloud and image")
         stamp = float(v.get("stamp", 0.0))
-        cloud = read_pcd(folder / str(v["cloud"]), frame=lidar_frame, stamp=stamp)
+        cloud = read_cloud(folder / str(v["cloud"]), frame=lidar_frame, stamp=stamp)
         img = Image(read_image(folder / str(v["image"])), stamp=stamp, frame=cam.frame)
         views.append(BoardScanView(img, cloud, str(v.get("label", ""))))
     return BoardScanObservations(cam, board, tuple(views), lidar_frame)

@@ -40,8 +40,11 @@ _T = {
 _INTENSITY = ("intensity", "reflectivity", "reflectance", "scalar_intensity")
 
 
-def read_ply(path: str | Path, frame: str = "lidar", stamp: float = 0.0) -> PointCloud:
-    """Read the vertices of a ``.ply`` file as a :class:`PointCloud` in ``frame``."""
+def read_ply(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
+             intensity_field: str | None = None) -> PointCloud:
+    """Read the vertices of a ``.ply`` file as a :class:`PointCloud` in ``frame``
+    (``intensity_field``: the reflectivity's property, ``""`` none, None the first usual
+    one)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -117,9 +120,11 @@ def read_ply(path: str | Path, frame: str = "lidar", stamp: float = 0.0) -> Poin
             if len(body) < offset + need:
                 raise InputFormatError(f"{p}: binary PLY truncated")
             arr = np.frombuffer(body[offset : offset + need], dtype=dt, count=count)
-        return _cloud(arr, p, frame, stamp)
+        return _cloud(arr, p, frame, stamp, intensity_field)
     raise InputFormatError(f"{p}: PLY has no vertex element")
 
 
-def _cloud(arr: Any, p: Path, frame: str, stamp: float) -> PointCloud:
-    return cloud_from_fields(arr, f"{p}: PLY", _INTENSITY, ("time", "timestamp"), frame, stamp)
+def _cloud(arr: Any, p: Path, frame: str, stamp: float,
+           intensity_field: str | None) -> PointCloud:
+    return cloud_from_fields(arr, f"{p}: PLY", _INTENSITY, ("time", "timestamp"), frame, stamp,
+                             intensity_field)

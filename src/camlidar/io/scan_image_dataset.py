@@ -11,9 +11,11 @@
               T_lidar_at_image: [4x4 per camera] (optional),
               lidar_twist_at_image: [6 numbers per camera, v m/s and omega rad/s] (optional)}]
 
-Clouds are binary PCD with float64 ``x y z`` (metres, lidar frame) and optional
-``intensity``, ``time`` (float64) and ``ring`` (int32), so they round-trip exactly and open
-in any PCD viewer.
+The writer's clouds are binary PCD with float64 ``x y z`` (metres, lidar frame) and
+optional ``intensity``, ``time`` (float64) and ``ring`` (int32), so they round-trip exactly
+and open in any PCD viewer. The reader takes any cloud file ``io.cloud_file.read_cloud``
+reads (``.pcd``, ``.ply``, KITTI ``.bin``) and any image OpenCV reads, so a folder of a
+user's own files needs only a ``dataset.yaml`` beside them (README, "Your own files").
 """
 
 from __future__ import annotations
@@ -29,9 +31,9 @@ from camlidar.data.sensors import Image, PointCloud
 from camlidar.errors import InputFormatError
 from camlidar.geometry.camera import camera_from_dict, camera_to_dict
 from camlidar.io.atomic import write_atomic
+from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
-from camlidar.io.pcd import read_pcd
 from camlidar.io.point_fields import field_name_option
 
 __all__ = ["write_pcd_binary"]
@@ -137,18 +139,22 @@ def _read(
     unknown = set(options) - {"frames", "cameras", "intensity_field"}
     if unknown:
         raise InputFormatError(f"scan-image reader: unknown option(s) {sorted(unknown)}")
-    intensity_field = field_name_option(options, "intensity_field", "PCD")
-    frames = []
+    intensity_field = field_name_option(options, "intensity_field", "point-cloud")
+    frames: list[ScanImageFrame] = []
     for f in fields["frames"]:
         if not isinstance(f, Mapping) or "cloud" not in f or "images" not in f:
             raise InputFormatError(f"{folder}/dataset.yaml: each frame needs cloud and images")
-        cloud = read_pcd(
+        if not isinstance(f["images"], list) or len(f["images"]) != len(cams):
+            raise InputFormatError(
+                f"{folder}/dataset.yaml: frame {f.get('label', len(frames))!r}: images must "
+                f"list one file per camera ({len(cams)}), in the cameras' order")
+        cloud = read_cloud(
             folder / str(f["cloud"]), frame=lidar_frame, stamp=float(f.get("stamp", 0.0)),
             intensity_field=intensity_field,
         )
         imgs = tuple(
             Image(read_image(folder / str(p)), stamp=float(f.get("stamp", 0.0)), frame=c.frame)
-            for p, c in zip(f["images"], cams, strict=False)
+            for p, c in zip(f["images"], cams, strict=True)
         )
         motions = f.get("T_lidar_at_image")
         if motions is not None and not isinstance(motions, list):
