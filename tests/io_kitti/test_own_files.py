@@ -23,13 +23,16 @@ from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 README = Path(__file__).resolve().parents[2] / "README.md"
 
 
-def _readme_example() -> str:
-    """The ``dataset.yaml`` block of the README's "Your own files" section, verbatim."""
+def _readme_example(kind: str = "scan-image") -> str:
+    """The ``dataset.yaml`` block of ``kind`` in the README's "Your own files", verbatim."""
     if not README.is_file():
         pytest.skip("README.md is not beside the tests")
     part = README.read_text(encoding="utf-8").split("### Your own files\n", 1)
     assert len(part) == 2, "README has no 'Your own files' section"
-    return part[1].split("```yaml\n", 1)[1].split("```", 1)[0]
+    section = part[1].split("\n### ", 1)[0]
+    blocks = [b.split("```", 1)[0] for b in section.split("```yaml\n")[1:]]
+    (text,) = [b for b in blocks if f"\nkind: {kind}\n" in b]
+    return text
 
 
 def _write_ascii_pcd(path: Path, cloud: PointCloud) -> None:
@@ -191,3 +194,23 @@ def test_a_simulated_garage_as_own_files_calibrates(tmp_path: Path) -> None:
     start = se3.se3_log(src.nominal @ se3.inverse(T_true))
     assert np.linalg.norm(start[:3]) > 0.04  # the nominal starts about 5 cm / 2 deg away
     assert np.degrees(np.linalg.norm(d[3:])) < 0.2 and np.linalg.norm(d[:3]) < 0.02, d
+
+
+def test_the_readme_board_example_reads_as_written(tmp_path: Path) -> None:
+    text = _readme_example("board-scan")
+    doc = yaml.safe_load(text)
+    ds = tmp_path / "board"
+    (ds / "clouds").mkdir(parents=True)
+    (ds / "images").mkdir()
+    (ds / "dataset.yaml").write_text(text)
+    rng = np.random.default_rng(9)
+    cloud = _random_cloud(rng)
+    _write_binary_ply(ds / "clouds/000100.ply", cloud)
+    grey = rng.integers(0, 256, (1080, 1920), dtype=np.uint8)
+    assert cv2.imwrite(str(ds / "images/000100.png"), grey)
+    obs = load_dataset(ds).observations
+    (view,) = obs.views
+    assert np.array_equal(view.cloud.xyz, cloud.xyz) and view.cloud.stamp == 1700000000.10
+    assert np.array_equal(view.image.pixels, grey)
+    assert (obs.board.cols, obs.board.rows, obs.board.square) == (7, 5, 0.1)
+    assert np.array_equal(obs.camera.K, np.array(doc["camera"]["K"]))

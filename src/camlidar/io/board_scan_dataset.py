@@ -7,9 +7,10 @@
     lidar_frame: lidar
     views: [{label, stamp, cloud: clouds/<k>.pcd, image: images/<k>.png}]
 
-Clouds are binary PCD (float64 ``x y z`` in the laser frame, metres, plus the optional
-fields of :func:`camlidar.io.scan_image_dataset.write_pcd_binary`), images grey or RGB PNG;
-both round-trip exactly.
+The writer's clouds are binary PCD (float64 ``x y z`` in the laser frame, metres, plus the
+optional fields of :func:`camlidar.io.scan_image_dataset.write_pcd_binary`), its images grey
+or RGB PNG; both round-trip exactly. The reader takes any cloud ``io.cloud_file.read_cloud``
+reads and any image OpenCV reads (README, "Your own files").
 """
 
 from __future__ import annotations
