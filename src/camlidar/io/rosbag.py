@@ -43,6 +43,7 @@ from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
+from camlidar.io.camera_file import camera_from_ros
 from camlidar.io.point_fields import pick_field
 
 __all__ = [
@@ -633,43 +634,8 @@ def _msg_field(msg: Any, name: str) -> tuple[str, Any]:
 def _camera(msg: Any, topic: str, frame: str) -> PinholeCamera | FisheyeCamera:
     kname, k = _msg_field(msg, "k")
     dname, d = _msg_field(msg, "d")
-    k_flat = np.asarray(k, dtype=np.float64).reshape(-1)
-    if k_flat.size != 9:
-        raise InputFormatError(
-            f"topic {topic!r}: CameraInfo field {kname!r} has {k_flat.size} values"
-        )
-    K = k_flat.reshape(3, 3)
-    if not (K[0, 0] > 0 and K[1, 1] > 0):
-        raise InputFormatError(
-            f"topic {topic!r}: CameraInfo field {kname!r} has focal length fx={K[0, 0]}, "
-            f"fy={K[1, 1]}; the camera is not calibrated (run an intrinsic calibration first)"
-        )
-    for name in ("width", "height"):
-        if int(getattr(msg, name)) <= 0:
-            raise InputFormatError(f"topic {topic!r}: CameraInfo field {name!r} is zero")
-    D = np.asarray(d, dtype=np.float64).reshape(-1)
-    model = str(msg.distortion_model)
-    if model in ("plumb_bob", "") and D.size in (0, 4, 5):
-        dist = np.zeros(5)
-        dist[: D.size] = D
-        cls: type[PinholeCamera] | type[FisheyeCamera] = PinholeCamera
-    elif model == "rational_polynomial" and D.size >= 5 and not np.any(D[8:]):
-        # Up to 14 coefficients are allowed; the thin-prism / tilt ones beyond 8 must be 0.
-        dist = np.zeros(8)
-        dist[: min(D.size, 8)] = D[:8]
-        cls = PinholeCamera
-    elif model in ("equidistant", "fisheye") and D.size == 4:
-        dist, cls = D, FisheyeCamera
-    else:
-        raise InputFormatError(
-            f"topic {topic!r}: CameraInfo distortion_model {model!r} with {D.size} values in "
-            f"field {dname!r} is not supported (plumb_bob: 5, rational_polynomial: 8, "
-            "equidistant: 4)"
-        )
-    try:
-        return cls(K, dist, int(msg.width), int(msg.height), frame)
-    except InputFormatError as exc:
-        raise InputFormatError(f"topic {topic!r}: CameraInfo: {exc}") from None
+    return camera_from_ros(k, d, str(msg.distortion_model), int(msg.width), int(msg.height),
+                           frame, f"topic {topic!r}: CameraInfo", kname, dname)
 
 
 def read_camera_info(

@@ -29,8 +29,14 @@ import numpy as np
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image, PointCloud
 from camlidar.errors import InputFormatError
-from camlidar.geometry.camera import camera_from_dict, camera_to_dict
+from camlidar.geometry.camera import (
+    FisheyeCamera,
+    PinholeCamera,
+    camera_from_dict,
+    camera_to_dict,
+)
 from camlidar.io.atomic import write_atomic
+from camlidar.io.camera_file import read_camera_file
 from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
@@ -93,6 +99,45 @@ def _twist(v: Any) -> np.ndarray:
     return a
 
 
+def _cameras(fields: Mapping[str, Any], folder: Path
+             ) -> tuple[tuple[PinholeCamera | FisheyeCamera, ...], tuple[np.ndarray, ...]]:
+    """The cameras and their ``T_cam_rig``: ``cameras`` is a list of camera dicts or camera
+    files (one camera each, ``cam{i}`` by position), or one camera file (a Kalibr camchain
+    names its cameras and gives their transforms); ``T_cam_rig`` is needed for several
+    cameras unless a camchain gave it."""
+    where = f"{folder}/dataset.yaml"
+    spec = fields["cameras"]
+    from_file: tuple[np.ndarray, ...] | None = None
+    if isinstance(spec, str):
+        cams, from_file = read_camera_file(folder / spec)
+    elif isinstance(spec, list) and spec:
+        out: list[PinholeCamera | FisheyeCamera] = []
+        for i, c in enumerate(spec):
+            if isinstance(c, str):
+                got, _ = read_camera_file(folder / c, None)
+                if len(got) != 1:
+                    raise InputFormatError(
+                        f"{where}: cameras[{i}]: {c} holds {len(got)} cameras; name the "
+                        "camchain itself as cameras, or one camera's file per entry")
+                out.append(camera_from_dict({**camera_to_dict(got[0]), "frame": f"cam{i}"}))
+            else:
+                out.append(camera_from_dict(c))
+        cams = tuple(out)
+    else:
+        raise InputFormatError(
+            f"{where}: cameras: expected a list of cameras (dicts or camera files) or one "
+            "camera file")
+    if "T_cam_rig" in fields:
+        if not isinstance(fields["T_cam_rig"], list):
+            raise InputFormatError(f"{where}: T_cam_rig: expected a list of 4x4 matrices")
+        return cams, tuple(_matrix(T, "T_cam_rig") for T in fields["T_cam_rig"])
+    if from_file is not None:
+        return cams, from_file
+    if len(cams) == 1:
+        return cams, (np.eye(4),)
+    raise InputFormatError(f"{where}: missing field 'T_cam_rig' (needed for {len(cams)} cameras)")
+
+
 def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
     if not isinstance(obs, ScanImageObservations):
         raise InputFormatError(f"scan-image writer: got {type(obs).__name__}")
@@ -130,11 +175,10 @@ def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
 def _read(
     fields: Mapping[str, Any], folder: Path, options: Mapping[str, Any]
 ) -> ScanImageObservations:
-    for key in ("cameras", "T_cam_rig", "frames"):
+    for key in ("cameras", "frames"):
         if key not in fields:
             raise InputFormatError(f"{folder}/dataset.yaml: missing field {key!r}")
-    cams = tuple(camera_from_dict(c) for c in fields["cameras"])
-    Ts = tuple(_matrix(T, "T_cam_rig") for T in fields["T_cam_rig"])
+    cams, Ts = _cameras(fields, folder)
     lidar_frame = str(fields.get("lidar_frame", "lidar"))
     unknown = set(options) - {"frames", "cameras", "intensity_field"}
     if unknown:

@@ -1,0 +1,165 @@
+"""Camera intrinsics in the files a robot team already has: ROS and Kalibr.
+
+* ROS ``camera_info`` YAML (``camera_calibration``'s ``ost.yaml``, ``camera_info_manager``):
+  ``image_width``, ``image_height``, ``camera_matrix: {rows, cols, data}``,
+  ``distortion_model`` and ``distortion_coefficients: {data}``. The model of the raw
+  (distorted) image, ``K`` and ``D``; the rectified ``projection_matrix`` is not used.
+* Kalibr camchain (``camchain.yaml``): ``cam0``, ``cam1``, ... each with ``camera_model:
+  pinhole``, ``intrinsics: [fu, fv, pu, pv]``, ``distortion_model`` (``radtan``: k1 k2 r1 r2,
+  OpenCV's k1 k2 p1 p2; ``equidistant``: k1..k4, OpenCV's fisheye) with
+  ``distortion_coeffs`` and ``resolution: [width, height]``; from ``cam1`` on
+  ``T_cn_cnm1``, which maps camera n-1's points into camera n.
+
+:func:`camera_from_ros` is the one mapping from ROS's distortion models to camlidar's
+cameras (the bag reader's ``CameraInfo`` messages use it too).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from camlidar.errors import InputFormatError
+from camlidar.geometry import se3
+from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
+from camlidar.io.yaml_file import read_yaml
+
+__all__ = ["camera_from_ros", "read_camera_file"]
+
+F64 = NDArray[np.float64]
+Camera = PinholeCamera | FisheyeCamera
+
+
+def camera_from_ros(K: Any, D: Any, model: str, width: int, height: int, frame: str,
+                    where: str, k_name: str = "camera_matrix",
+                    d_name: str = "distortion_coefficients") -> Camera:
+    """A camera from ROS's ``K`` (9 values), ``D`` and ``distortion_model``:
+    ``plumb_bob`` (or empty) and ``rational_polynomial`` give a :class:`PinholeCamera`
+    (OpenCV's coefficient order, ROS's too), ``equidistant`` / ``fisheye`` a
+    :class:`FisheyeCamera`. ``where`` names the source and ``k_name`` / ``d_name`` the two
+    fields in errors (InputFormatError)."""
+    k_flat = np.asarray(K, dtype=np.float64).reshape(-1)
+    if k_flat.size != 9:
+        raise InputFormatError(f"{where}: field {k_name!r} has {k_flat.size} values, not 9")
+    Km = k_flat.reshape(3, 3)
+    if not (Km[0, 0] > 0 and Km[1, 1] > 0):
+        raise InputFormatError(
+            f"{where}: field {k_name!r} has focal length fx={Km[0, 0]}, fy={Km[1, 1]}; the "
+            "camera is not calibrated (run an intrinsic calibration first)"
+        )
+    for name, v in (("width", width), ("height", height)):
+        if int(v) <= 0:
+            raise InputFormatError(f"{where}: the image {name} is {v}")
+    Dv = np.asarray(D, dtype=np.float64).reshape(-1)
+    if model in ("plumb_bob", "") and Dv.size in (0, 4, 5):
+        dist = np.zeros(5)
+        dist[: Dv.size] = Dv
+        cls: type[PinholeCamera] | type[FisheyeCamera] = PinholeCamera
+    elif model == "rational_polynomial" and Dv.size >= 5 and not np.any(Dv[8:]):
+        # Up to 14 coefficients are allowed; the thin-prism / tilt ones beyond 8 must be 0.
+        dist = np.zeros(8)
+        dist[: min(Dv.size, 8)] = Dv[:8]
+        cls = PinholeCamera
+    elif model in ("equidistant", "fisheye") and Dv.size == 4:
+        dist, cls = Dv, FisheyeCamera
+    else:
+        raise InputFormatError(
+            f"{where}: distortion_model {model!r} with {Dv.size} values in field {d_name!r} is "
+            "not supported (plumb_bob: 5, rational_polynomial: 8, equidistant: 4)"
+        )
+    try:
+        return cls(Km, dist, int(width), int(height), frame)
+    except InputFormatError as exc:
+        raise InputFormatError(f"{where}: {exc}") from None
+
+
+def read_camera_file(path: str | Path, frames: Sequence[str] | None = None
+                     ) -> tuple[tuple[Camera, ...], tuple[F64, ...] | None]:
+    """The cameras of a ROS ``camera_info`` YAML (one camera) or a Kalibr camchain (one or
+    more), told apart by their fields. Returns (cameras, ``T_cam_rig`` per camera from the
+    camchain's ``T_cn_cnm1`` chain, the identity first; None from a ROS file). Frames are
+    ``frames[i]`` when given, else the camchain's keys (``cam0``, ...) or ``cam0`` for a
+    ROS file. Raises InputFormatError naming the file and the field."""
+    p = Path(path)
+    doc = read_yaml(p, "camera file")
+    if not isinstance(doc, Mapping):
+        raise InputFormatError(f"{p}: expected a ROS camera_info or a Kalibr camchain mapping")
+    if "camera_matrix" in doc:
+        return (_ros_camera(doc, p, frames[0] if frames else "cam0"),), None
+    keys = sorted((k for k in doc if isinstance(k, str) and k.startswith("cam")
+                   and k[3:].isdigit()), key=lambda k: int(k[3:]))
+    if not keys:
+        raise InputFormatError(
+            f"{p}: neither a ROS camera_info file (camera_matrix, distortion_coefficients, "
+            "image_width, image_height) nor a Kalibr camchain (cam0, cam1, ...)"
+        )
+    if keys != [f"cam{i}" for i in range(len(keys))]:
+        raise InputFormatError(f"{p}: Kalibr cameras must be cam0, cam1, ... in turn; got {keys}")
+    if frames is not None and len(frames) != len(keys):
+        raise InputFormatError(f"{p}: {len(keys)} cameras for {len(frames)} frame names")
+    cams, Ts = [], [np.eye(4)]
+    for i, k in enumerate(keys):
+        cams.append(_kalibr_camera(doc[k], f"{p}: {k}", frames[i] if frames else k))
+        if i:
+            Ts.append(_kalibr_transform(doc[k], f"{p}: {k}") @ Ts[-1])
+    return tuple(cams), tuple(Ts)
+
+
+def _field(d: Mapping[str, Any], key: str, where: str) -> Any:
+    if key not in d:
+        raise InputFormatError(f"{where}: missing field {key!r}")
+    return d[key]
+
+
+def _ros_camera(doc: Mapping[str, Any], p: Path, frame: str) -> Camera:
+    where = f"{p}: ROS camera_info"
+    km = _field(doc, "camera_matrix", where)
+    dm = _field(doc, "distortion_coefficients", where)
+    if not isinstance(km, Mapping) or not isinstance(dm, Mapping):
+        raise InputFormatError(f"{where}: camera_matrix and distortion_coefficients need 'data'")
+    try:
+        return camera_from_ros(
+            _field(km, "data", f"{where} camera_matrix"),
+            _field(dm, "data", f"{where} distortion_coefficients"),
+            str(doc.get("distortion_model", "plumb_bob")),
+            int(_field(doc, "image_width", where)), int(_field(doc, "image_height", where)),
+            frame, where)
+    except (TypeError, ValueError):
+        raise InputFormatError(f"{where}: the camera's fields are not numbers") from None
+
+
+def _kalibr_camera(d: Any, where: str, frame: str) -> Camera:
+    if not isinstance(d, Mapping):
+        raise InputFormatError(f"{where}: expected a mapping")
+    model = str(_field(d, "camera_model", where))
+    if model != "pinhole":
+        raise InputFormatError(
+            f"{where}: camera_model {model!r} is not supported (pinhole, with radtan or "
+            "equidistant distortion)")
+    try:
+        fu, fv, pu, pv = (float(v) for v in _field(d, "intrinsics", where))
+        w, h = (int(v) for v in _field(d, "resolution", where))
+        coeffs = np.asarray(_field(d, "distortion_coeffs", where), dtype=np.float64)
+    except (TypeError, ValueError):
+        raise InputFormatError(
+            f"{where}: intrinsics (fu fv pu pv), resolution (w h) and distortion_coeffs must be "
+            "numbers") from None
+    dmodel = str(_field(d, "distortion_model", where))
+    # radtan's r1 r2 are OpenCV's p1 p2; equidistant is OpenCV's fisheye model
+    ros_model = {"radtan": "plumb_bob", "equidistant": "equidistant", "none": "plumb_bob"}.get(
+        dmodel)
+    if ros_model is None or (dmodel == "radtan" and coeffs.size != 4):
+        raise InputFormatError(
+            f"{where}: distortion_model {dmodel!r} with {coeffs.size} coefficients is not "
+            "supported (radtan: 4, equidistant: 4, none)")
+    K = [[fu, 0.0, pu], [0.0, fv, pv], [0.0, 0.0, 1.0]]
+    return camera_from_ros(K, coeffs if dmodel != "none" else [], ros_model, w, h, frame, where,
+                           "intrinsics", "distortion_coeffs")
+
+
+def _kalibr_transform(d: Mapping[str, Any], where: str) -> F64:
+    return se3.validate_transform(_field(d, "T_cn_cnm1", where), f"{where}: T_cn_cnm1")
