@@ -75,22 +75,35 @@ def _random_cloud(rng: np.random.Generator, n: int = 300) -> PointCloud:
                       rng.integers(0, 64, n))
 
 
-def test_the_readme_example_reads_as_written(tmp_path: Path) -> None:
-    text = _readme_example()
+def _example_folder(tmp_path: Path, seed: int, kind: str = "scan-image"
+                    ) -> tuple[Path, dict[str, Any], list[PointCloud], np.ndarray]:
+    """The README's ``kind`` example as a folder: its dataset.yaml verbatim and, for each
+    cloud and image it names, a random cloud (``.pcd`` ascii float64, ``.ply`` binary
+    float32, ``.bin``) and one random grey image of the camera's size. Returns the folder,
+    the parsed file, the clouds in its order and the image."""
+    text = _readme_example(kind)
     doc = yaml.safe_load(text)
-    ds = tmp_path / "mine"
+    ds = tmp_path / kind
     (ds / "clouds").mkdir(parents=True)
     (ds / "images").mkdir()
     (ds / "dataset.yaml").write_text(text)
-    rng = np.random.default_rng(7)
-    clouds = [_random_cloud(rng) for _ in range(3)]
-    _write_ascii_pcd(ds / "clouds/000100.pcd", clouds[0])
-    _write_binary_ply(ds / "clouds/000200.ply", clouds[1], kind="float")
-    _write_kitti_bin(ds / "clouds/000300.bin", clouds[2])
-    cam = doc["cameras"][0]
+    rng = np.random.default_rng(seed)
+    cam = doc["cameras"][0] if kind == "scan-image" else doc["camera"]
     grey = rng.integers(0, 256, (cam["height"], cam["width"]), dtype=np.uint8)
-    for name in ("000100.png", "000200.jpg", "000300.png"):
-        assert cv2.imwrite(str(ds / "images" / name), grey)
+    writers = {".pcd": _write_ascii_pcd, ".ply": lambda p, c: _write_binary_ply(p, c, "float"),
+               ".bin": _write_kitti_bin}
+    clouds = []
+    for entry in doc["frames"] if kind == "scan-image" else doc["views"]:
+        clouds.append(_random_cloud(rng))
+        writers[Path(entry["cloud"]).suffix](ds / entry["cloud"], clouds[-1])
+        for name in entry["images"] if kind == "scan-image" else [entry["image"]]:
+            assert cv2.imwrite(str(ds / name), grey)
+    return ds, doc, clouds, grey
+
+
+def test_the_readme_example_reads_as_written(tmp_path: Path) -> None:
+    ds, doc, clouds, grey = _example_folder(tmp_path, 7)
+    cam = doc["cameras"][0]
 
     obs = load_dataset(ds).observations
     assert len(obs.frames) == 3 and obs.rig_frame == "cam0" and obs.lidar_frame == "lidar"
@@ -122,19 +135,7 @@ def _edited(ds: Path, edit: Any) -> None:
 
 
 def test_own_files_refused_by_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    text = _readme_example()
-    ds = tmp_path / "mine"
-    (ds / "clouds").mkdir(parents=True)
-    (ds / "images").mkdir()
-    (ds / "dataset.yaml").write_text(text)
-    rng = np.random.default_rng(8)
-    cloud = _random_cloud(rng)
-    _write_ascii_pcd(ds / "clouds/000100.pcd", cloud)
-    _write_binary_ply(ds / "clouds/000200.ply", cloud)
-    _write_kitti_bin(ds / "clouds/000300.bin", cloud)
-    grey = rng.integers(0, 256, (1080, 1920), dtype=np.uint8)
-    for name in ("000100.png", "000200.jpg", "000300.png"):
-        assert cv2.imwrite(str(ds / "images" / name), grey)
+    ds, _, _, _ = _example_folder(tmp_path, 8)
     assert len(load_dataset(ds).observations.frames) == 3
 
     _edited(ds, lambda d: d["frames"][0]["images"].append("images/000100.png"))
@@ -197,20 +198,11 @@ def test_a_simulated_garage_as_own_files_calibrates(tmp_path: Path) -> None:
 
 
 def test_the_readme_board_example_reads_as_written(tmp_path: Path) -> None:
-    text = _readme_example("board-scan")
-    doc = yaml.safe_load(text)
-    ds = tmp_path / "board"
-    (ds / "clouds").mkdir(parents=True)
-    (ds / "images").mkdir()
-    (ds / "dataset.yaml").write_text(text)
-    rng = np.random.default_rng(9)
-    cloud = _random_cloud(rng)
-    _write_binary_ply(ds / "clouds/000100.ply", cloud)
-    grey = rng.integers(0, 256, (1080, 1920), dtype=np.uint8)
-    assert cv2.imwrite(str(ds / "images/000100.png"), grey)
+    ds, doc, (cloud,), grey = _example_folder(tmp_path, 9, "board-scan")
     obs = load_dataset(ds).observations
     (view,) = obs.views
-    assert np.array_equal(view.cloud.xyz, cloud.xyz) and view.cloud.stamp == 1700000000.10
+    assert np.array_equal(view.cloud.xyz, cloud.xyz.astype(np.float32).astype(np.float64))
+    assert view.cloud.stamp == 1700000000.10
     assert np.array_equal(view.image.pixels, grey)
     assert (obs.board.cols, obs.board.rows, obs.board.square) == (7, 5, 0.1)
     assert np.array_equal(obs.camera.K, np.array(doc["camera"]["K"]))
