@@ -149,6 +149,12 @@ def test_own_files_refused_by_name(tmp_path: Path, capsys: pytest.CaptureFixture
         read_cloud(ds / "clouds/000300.bin", intensity_field="reflectivity")
     with pytest.raises(InputFormatError, match="no field 'reflectivity' for the reflectivity"):
         read_cloud(ds / "clouds/000200.ply", intensity_field="reflectivity")
+    # A folder of clouds and images without the file: the error says what to write.
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    _write_ascii_pcd(bare / "000100.pcd", _random_cloud(np.random.default_rng(1)))
+    with pytest.raises(InputFormatError, match=r"write a dataset.yaml beside them \(README"):
+        load_dataset(bare)
     # From the command line: one line, exit code 1, nothing written.
     out = tmp_path / "r.yaml"
     assert main(["calibrate", "mi", str(ds), "-o", str(out)]) == 1

@@ -182,5 +182,7 @@ def load_dataset(path: str | Path, options: Mapping[str, Any] | None = None) -> 
             return LoadedDataset(kind, fmt.read(p, options), None, str(p))
     known = ", ".join(sorted(_FOREIGN)) or "none"
     raise InputFormatError(
-        f"{p}: not a camlidar dataset (no {DATASET_FILE}) and not a known layout ({known})"
+        f"{p}: not a camlidar dataset (no {DATASET_FILE}) and not a known layout ({known}); "
+        f"for your own clouds and images write a {DATASET_FILE} beside them (README, 'Your "
+        "own files')"
     )
