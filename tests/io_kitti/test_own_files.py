@@ -126,6 +126,19 @@ def test_the_readme_example_reads_as_written(tmp_path: Path) -> None:
     assert len(load_dataset(ds, {"frames": "1:3"}).observations.frames) == 2
     none = load_dataset(ds, {"intensity_field": ""}).observations
     assert all(fr.cloud.intensity is None for fr in none.frames)
+    # Frames are chosen before any file is read: the first and last of three, spread, and
+    # the middle one's files never opened
+    (ds / "clouds/000200.ply").unlink()
+    two = load_dataset(ds, {"max_frames": 2}).observations
+    assert [fr.cloud.stamp for fr in two.frames] == [doc["frames"][0]["stamp"],
+                                                      doc["frames"][2]["stamp"]]
+    assert two.frames_report == ("using 2 of 3 frames, spread over the recording (chosen by "
+                                 "the frames / max_frames options)")
+    assert getattr(obs, "frames_report", "") is None
+    with pytest.raises(InputFormatError, match=r"000200\.ply: cannot read"):
+        load_dataset(ds)
+    with pytest.raises(InputFormatError, match=r"frame\(s\) 0 selected more than once"):
+        load_dataset(ds, {"frames": "0,0"})
 
 
 def _edited(ds: Path, edit: Any) -> None:

@@ -39,6 +39,7 @@ from camlidar.io.atomic import write_atomic
 from camlidar.io.camera_file import read_camera_file
 from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
+from camlidar.io.frame_selection import frames_note, parse_index_list, select_frames
 from camlidar.io.image_file import read_image, write_png
 from camlidar.io.point_fields import field_name_option
 
@@ -180,12 +181,18 @@ def _read(
             raise InputFormatError(f"{folder}/dataset.yaml: missing field {key!r}")
     cams, Ts = _cameras(fields, folder)
     lidar_frame = str(fields.get("lidar_frame", "lidar"))
-    unknown = set(options) - {"frames", "cameras", "intensity_field"}
+    unknown = set(options) - {"frames", "max_frames", "cameras", "intensity_field"}
     if unknown:
         raise InputFormatError(f"scan-image reader: unknown option(s) {sorted(unknown)}")
     intensity_field = field_name_option(options, "intensity_field", "point-cloud")
+    entries = fields["frames"]
+    if not isinstance(entries, list) or not entries:
+        raise InputFormatError(f"{folder}/dataset.yaml: frames: expected a list of frames")
+    # the frames chosen first (all by default), so that a long recording's other files are
+    # never read
+    chosen = select_frames(options, len(entries))
     frames: list[ScanImageFrame] = []
-    for f in fields["frames"]:
+    for f in (entries[i] for i in chosen):
         if not isinstance(f, Mapping) or "cloud" not in f or "images" not in f:
             raise InputFormatError(f"{folder}/dataset.yaml: each frame needs cloud and images")
         if not isinstance(f["images"], list) or len(f["images"]) != len(cams):
@@ -221,20 +228,11 @@ def _read(
         None if nominal is None else _matrix(nominal, "nominal"),
         str(fields.get("nominal_source", "")),
     )
-    if "frames" in options or "cameras" in options:
-        from camlidar.io.kitti import parse_index_list
-
-        fi = (
-            parse_index_list(options["frames"], len(frames), "frames")
-            if "frames" in options
-            else None
-        )
-        ci = (
-            parse_index_list(options["cameras"], len(cams), "cameras")
-            if "cameras" in options
-            else None
-        )
-        obs = obs.subset(fi, ci)
+    if "cameras" in options:
+        obs = obs.subset(None, parse_index_list(options["cameras"], len(cams), "cameras"))
+    # the same extra attribute the KITTI and bag readers set, printed by every command
+    object.__setattr__(obs, "frames_report", frames_note(options, len(chosen), len(entries),
+                                                         "frames"))
     return obs
 
 
