@@ -154,8 +154,10 @@ def test_own_files_refused_by_name(tmp_path: Path, capsys: pytest.CaptureFixture
     _edited(ds, lambda d: d["frames"][0]["images"].append("images/000100.png"))
     with pytest.raises(InputFormatError, match=r"one file per camera \(1\)"):
         load_dataset(ds)
-    _edited(ds, lambda d: d["frames"][0].update(images=["images/000100.png"],
-                                                cloud="clouds/000100.xyz"))
+    _edited(ds, lambda d: d["frames"][0].update(images=["images/000100.png"], stamp="noon"))
+    with pytest.raises(InputFormatError, match="stamp 'noon' is not a number"):
+        load_dataset(ds)
+    _edited(ds, lambda d: d["frames"][0].update(stamp=1.0, cloud="clouds/000100.xyz"))
     with pytest.raises(InputFormatError, match=r"not a point-cloud file .*\.pcd, \.ply, \.bin"):
         load_dataset(ds)
     with pytest.raises(InputFormatError, match="reflectance only"):

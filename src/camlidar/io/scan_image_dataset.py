@@ -192,19 +192,22 @@ def _read(
     # never read
     chosen = select_frames(options, len(entries))
     frames: list[ScanImageFrame] = []
-    for f in (entries[i] for i in chosen):
+    for i in chosen:
+        f = entries[i]
         if not isinstance(f, Mapping) or "cloud" not in f or "images" not in f:
             raise InputFormatError(f"{folder}/dataset.yaml: each frame needs cloud and images")
+        where = f"{folder}/dataset.yaml: frame {f.get('label', i)!r}"
         if not isinstance(f["images"], list) or len(f["images"]) != len(cams):
-            raise InputFormatError(
-                f"{folder}/dataset.yaml: frame {f.get('label', len(frames))!r}: images must "
-                f"list one file per camera ({len(cams)}), in the cameras' order")
-        cloud = read_cloud(
-            folder / str(f["cloud"]), frame=lidar_frame, stamp=float(f.get("stamp", 0.0)),
-            intensity_field=intensity_field,
-        )
+            raise InputFormatError(f"{where}: images must list one file per camera "
+                                   f"({len(cams)}), in the cameras' order")
+        try:
+            stamp = float(f.get("stamp", 0.0))
+        except (TypeError, ValueError):
+            raise InputFormatError(f"{where}: stamp {f['stamp']!r} is not a number") from None
+        cloud = read_cloud(folder / str(f["cloud"]), frame=lidar_frame, stamp=stamp,
+                           intensity_field=intensity_field)
         imgs = tuple(
-            Image(read_image(folder / str(p)), stamp=float(f.get("stamp", 0.0)), frame=c.frame)
+            Image(read_image(folder / str(p)), stamp=stamp, frame=c.frame)
             for p, c in zip(f["images"], cams, strict=True)
         )
         motions = f.get("T_lidar_at_image")
