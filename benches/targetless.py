@@ -363,6 +363,7 @@ def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
     means = {s: e[sid == s].mean(0) for s in np.unique(sid)}
     within = e - np.array([means[s] for s in sid]) if len(e) else e
     n_sc = len(means)
+    street_std = np.std(np.array(list(means.values())), 0, ddof=1) if n_sc > 1 else None
     # Gross failures (another basin, far outside any stated sigma): counted apart, and
     # the spread also given without them.
     gross = (np.linalg.norm(e[:, :3], axis=1) > GROSS[0]) | (
@@ -381,8 +382,7 @@ def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
         # pooled within-street std (ddof per street) and the street means' std
         "within_street_std_mm_deg": _axes_table(
             np.sqrt((within**2).sum(0) / max(len(e) - n_sc, 1))) if len(e) else None,
-        "street_mean_std_mm_deg": _axes_table(
-            np.std(np.array(list(means.values())), 0, ddof=1)) if n_sc > 1 else None,
+        "street_mean_std_mm_deg": _axes_table(street_std) if street_std is not None else None,
         "gross_failures": int(gross.sum()),
         "inlier_mean_mm_deg": _axes_table(ein.mean(0)) if len(ein) else None,
         "inlier_std_mm_deg": _axes_table(ein.std(0, ddof=1)) if len(ein) > 1 else None,
@@ -397,9 +397,8 @@ def _sim_row(n: int, stat: str, recs: list[dict[str, Any]], fails: int,
         if len(e) > 1 else None,
         # the same over the streets: a street's trials share its offset of the statistic's
         # peak, so the street means are the independent draws of that offset
-        "mean_err_sem_streets_mm_deg": _axes_table(
-            np.std(np.array(list(means.values())), 0, ddof=1) / np.sqrt(n_sc)) if n_sc > 1
-        else None,
+        "mean_err_sem_streets_mm_deg": _axes_table(street_std / np.sqrt(n_sc))
+        if street_std is not None else None,
         # the ridge: how tightly rho_y and phi_x move together, and on which side the trials lie
         "corr_rho_y_phi_x": float(np.corrcoef(e[:, 1], e[:, 3])[0, 1]) if len(e) > 2 else None,
         "frac_phi_x_positive": float(np.mean(e[:, 3] > 0)) if len(e) else None,

@@ -23,7 +23,7 @@ from camlidar.data.board_scan import BoardScanObservations, BoardScanView, Check
 from camlidar.data.sensors import Image
 from camlidar.errors import InputFormatError
 from camlidar.geometry.camera import camera_from_dict, camera_to_dict
-from camlidar.io.camera_file import read_camera_file
+from camlidar.io.camera_file import read_one_camera
 from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
@@ -71,14 +71,9 @@ def _read(
     for key in ("camera", "board", "views"):
         if key not in fields:
             raise InputFormatError(f"{where}: missing field {key!r}")
-    if isinstance(fields["camera"], str):
-        cams, _ = read_camera_file(folder / fields["camera"], None)
-        if len(cams) != 1:
-            raise InputFormatError(f"{where}: camera: {fields['camera']} holds {len(cams)} "
-                                   "cameras, a board view needs one")
-        cam = cams[0]
-    else:
-        cam = camera_from_dict(fields["camera"])
+    cam = (read_one_camera(folder / fields["camera"], "cam0", f"{where}: camera",
+                           "a board view needs one")
+           if isinstance(fields["camera"], str) else camera_from_dict(fields["camera"]))
     board = _board(fields["board"], where)
     lidar_frame = str(fields.get("lidar_frame", "lidar"))
     if not isinstance(fields["views"], list):

@@ -16,6 +16,7 @@ cameras (the bag reader's ``CameraInfo`` messages use it too).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 from camlidar.io.yaml_file import read_yaml
 
-__all__ = ["camera_from_ros", "read_camera_file"]
+__all__ = ["camera_from_ros", "read_camera_file", "read_one_camera"]
 
 F64 = NDArray[np.float64]
 Camera = PinholeCamera | FisheyeCamera
@@ -107,6 +108,15 @@ def read_camera_file(path: str | Path, frames: Sequence[str] | None = None
         if i:
             Ts.append(_kalibr_transform(doc[k], f"{p}: {k}") @ Ts[-1])
     return tuple(cams), tuple(Ts)
+
+
+def read_one_camera(path: str | Path, frame: str, where: str, hint: str) -> Camera:
+    """The one camera of a camera file (:func:`read_camera_file`), named ``frame``; a file
+    holding several raises InputFormatError ``"{where}: {path} holds N cameras, {hint}"``."""
+    cams, _ = read_camera_file(path)
+    if len(cams) != 1:
+        raise InputFormatError(f"{where}: {path} holds {len(cams)} cameras, {hint}")
+    return dataclasses.replace(cams[0], frame=frame)
 
 
 def _field(d: Mapping[str, Any], key: str, where: str) -> Any:

@@ -36,7 +36,7 @@ from camlidar.geometry.camera import (
     camera_to_dict,
 )
 from camlidar.io.atomic import write_atomic
-from camlidar.io.camera_file import read_camera_file
+from camlidar.io.camera_file import read_camera_file, read_one_camera
 from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.frame_selection import frames_note, parse_index_list, select_frames
@@ -114,15 +114,11 @@ def _cameras(fields: Mapping[str, Any], folder: Path
     elif isinstance(spec, list) and spec:
         out: list[PinholeCamera | FisheyeCamera] = []
         for i, c in enumerate(spec):
-            if isinstance(c, str):
-                got, _ = read_camera_file(folder / c, None)
-                if len(got) != 1:
-                    raise InputFormatError(
-                        f"{where}: cameras[{i}]: {c} holds {len(got)} cameras; name the "
-                        "camchain itself as cameras, or one camera's file per entry")
-                out.append(camera_from_dict({**camera_to_dict(got[0]), "frame": f"cam{i}"}))
-            else:
-                out.append(camera_from_dict(c))
+            out.append(
+                read_one_camera(folder / c, f"cam{i}", f"{where}: cameras[{i}]",
+                                "name the camchain itself as cameras, or one camera's file "
+                                "per entry")
+                if isinstance(c, str) else camera_from_dict(c))
         cams = tuple(out)
     else:
         raise InputFormatError(
