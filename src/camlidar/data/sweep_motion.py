@@ -9,22 +9,26 @@ sweep), which a lidar-camera extrinsic mimics with a shift along the camera's op
 Two ways to undo it: :func:`deskew_to_forward` from a planar speed and yaw rate and each
 point's azimuth (KITTI raw, whose clouds carry no per-point times), and
 :func:`deskew_with_trajectory` from each point's own firing time and the lidar's poses over
-the sweep (ROS bags with odometry or ``/tf``). :func:`lidar_motion` and :func:`lidar_twist`
-give the lidar's motion between two times and its velocity at one, from the same poses.
+the sweep (ROS bags with odometry or ``/tf``, a dataset's trajectory file).
+:func:`lidar_motion` and :func:`lidar_twist` give the lidar's motion between two times and
+its velocity at one, from the same poses; :func:`deskew_sweeps_to_images` applies all three
+to a recording's frames.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
-from camlidar.data.sensors import PointCloud
+from camlidar.data.sensors import Image, PointCloud
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 
-__all__ = ["MAX_POSE_GAP_S", "TWIST_STEP_S", "deskew_to_forward", "deskew_with_trajectory",
-           "lidar_motion", "lidar_twist"]
+__all__ = ["MAX_POSE_GAP_S", "TWIST_STEP_S", "deskew_sweeps_to_images", "deskew_to_forward",
+           "deskew_with_trajectory", "lidar_motion", "lidar_twist"]
 
 # The longest time between two poses that deskew_with_trajectory and lidar_motion
 # interpolate across (2.5 revolutions at 10 Hz; odometry runs at 10-100 Hz).
@@ -155,6 +159,49 @@ def lidar_twist(T_world_lidar: Trajectory, t: float, what: str = "image",
     if back:
         diffs.append(se3.se3_log(se3.inverse(T_a) @ T_t) / (t - a))
     return np.asarray(np.mean(diffs, axis=0), dtype=np.float64)
+
+
+def deskew_sweeps_to_images(
+    T_world_lidar: Trajectory, source: str, clouds: Sequence[PointCloud],
+    shots: Sequence[tuple[Image, ...]], where: str, clock_offset: float = 0.0,
+) -> tuple[list[PointCloud], list[tuple[NDArray[np.float64], ...] | None],
+           list[tuple[NDArray[np.float64], ...] | None], str]:
+    """A recording's sweeps deskewed to their images' times.
+
+    ``clouds[n]`` is sweep n with its points' absolute times, ``shots[n]`` its images, one
+    per camera, camera 0 first; an image stamped ``s`` was taken at ``s + clock_offset`` on
+    the trajectory's (the lidar's) clock. Returns, per sweep: the cloud deskewed to camera
+    0's image time (:func:`deskew_with_trajectory`); for a rig, each camera's lidar motion
+    from that time to its own image's (``ScanImageFrame.T_lidar_at_image``; None for one
+    camera); every camera's (6,) lidar twist at its image time
+    (``ScanImageFrame.lidar_twist_at_image``); and one report line naming ``source`` (where
+    the poses came from). ``where`` names the recording in errors.
+    """
+    out, motions, shifts = [], [], []
+    twists: list[tuple[NDArray[np.float64], ...] | None] = []
+    for n, (cloud, shot) in enumerate(zip(clouds, shots, strict=True)):
+        what = f"{where}: sweep {n} (stamp {cloud.stamp:.6f} s)"
+        times = [img.stamp + clock_offset for img in shot]
+        fixed, shift = deskew_with_trajectory(cloud, T_world_lidar, times[0], what)
+        out.append(fixed)
+        shifts.append(shift)
+        # A rig's further cameras may take their images at other instants (cameras on
+        # separate clocks): the lidar's motion from camera 0's time to each one's.
+        motions.append(None if len(shot) == 1 else (np.eye(4), *(
+            lidar_motion(T_world_lidar, times[0], t, f"{what}, camera {img.frame!r}")
+            for img, t in zip(shot[1:], times[1:], strict=True))))
+        twists.append(tuple(lidar_twist(T_world_lidar, t, f"{what}, camera {img.frame!r}")
+                            for img, t in zip(shot, times, strict=True)))
+    note = (f"{len(out)} sweeps deskewed to their images' times with {source} "
+            f"(points moved by up to {100 * max(shifts):.1f} cm)")
+    if clock_offset != 0.0:
+        note += (f"; camera stamps {1000 * clock_offset:+.1f} ms as the lidar's clock "
+                 "(clock_offset)")
+    if len(shots[0]) > 1:
+        dt = max(abs(img.stamp - shot[0].stamp) for shot in shots for img in shot)
+        note += (f"; the rig's images are up to {1000 * dt:.1f} ms from camera 0's, the "
+                 "lidar's motion to each one's time applied per camera")
+    return out, motions, twists, note
 
 
 def _check_covered(T_world_lidar: Trajectory, first: float, last: float, what: str,

@@ -14,6 +14,7 @@ from camlidar.data.sensors import PointCloud
 from camlidar.errors import InputFormatError
 from camlidar.io.pcd import read_pcd
 from camlidar.io.ply import read_ply
+from camlidar.io.point_fields import PointTime
 
 __all__ = ["CLOUD_SUFFIXES", "read_cloud"]
 
@@ -21,17 +22,22 @@ CLOUD_SUFFIXES = (".pcd", ".ply", ".bin")
 
 
 def read_cloud(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
-               intensity_field: str | None = None) -> PointCloud:
+               intensity_field: str | None = None, point_time: PointTime = "auto"
+               ) -> PointCloud:
     """The cloud in ``path`` by its suffix (case-insensitive): PCD (ascii, binary,
     binary_compressed), PLY (ascii or binary) or KITTI's float32 x, y, z, reflectance
     ``.bin``. ``intensity_field`` names the reflectivity's field (``""``: none; None: the
-    first usual one); a ``.bin`` has only its reflectance. Raises InputFormatError."""
+    first usual one); a ``.bin`` has only its reflectance. A PCD's or PLY's time field
+    becomes absolute seconds (``point_time``: whether it counts from ``stamp``,
+    :func:`~camlidar.io.point_fields.absolute_point_times`). Raises InputFormatError."""
     p = Path(path)
     suffix = p.suffix.lower()
     if suffix == ".pcd":
-        return read_pcd(p, frame=frame, stamp=stamp, intensity_field=intensity_field)
+        return read_pcd(p, frame=frame, stamp=stamp, intensity_field=intensity_field,
+                        point_time=point_time)
     if suffix == ".ply":
-        return read_ply(p, frame=frame, stamp=stamp, intensity_field=intensity_field)
+        return read_ply(p, frame=frame, stamp=stamp, intensity_field=intensity_field,
+                        point_time=point_time)
     if suffix == ".bin":
         if intensity_field not in (None, "", "reflectance"):
             raise InputFormatError(

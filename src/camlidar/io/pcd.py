@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from camlidar.data.sensors import PointCloud
 from camlidar.errors import InputFormatError
 from camlidar.io.lzf import lzf_decompress
-from camlidar.io.point_fields import cloud_from_fields
+from camlidar.io.point_fields import PointTime, cloud_from_fields
 
 __all__ = ["read_pcd"]
 
@@ -96,9 +96,11 @@ def _n_points(h: dict[str, list[str]], p: Path) -> int:
 
 
 def read_pcd(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
-             intensity_field: str | None = None) -> PointCloud:
+             intensity_field: str | None = None, point_time: PointTime = "auto") -> PointCloud:
     """Read a ``.pcd`` file into a :class:`PointCloud` (xyz (N, 3) metres in ``frame``;
-    ``intensity_field``: the reflectivity's field, ``""`` none, None the first usual one)."""
+    ``intensity_field``: the reflectivity's field, ``""`` none, None the first usual one;
+    the time field as absolute seconds, ``point_time`` saying whether it counts from
+    ``stamp``: :func:`~camlidar.io.point_fields.absolute_point_times`)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -141,7 +143,7 @@ def read_pcd(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
             off += nbytes
     else:
         raise InputFormatError(f"{p}: PCD DATA {mode!r} is not ascii, binary or binary_compressed")
-    return _cloud(arr, p, frame, stamp, intensity_field)
+    return _cloud(arr, p, frame, stamp, intensity_field, point_time)
 
 
 def _ascii(body: bytes, dt: np.dtype, n: int, p: Path) -> NDArray[np.void]:
@@ -170,6 +172,6 @@ def _ascii(body: bytes, dt: np.dtype, n: int, p: Path) -> NDArray[np.void]:
 
 
 def _cloud(arr: Any, p: Path, frame: str, stamp: float,
-           intensity_field: str | None = None) -> PointCloud:
+           intensity_field: str | None = None, point_time: PointTime = "auto") -> PointCloud:
     return cloud_from_fields(arr, f"{p}: PCD", _INTENSITY, _TIME, frame, stamp,
-                             intensity_field)
+                             intensity_field, point_time)

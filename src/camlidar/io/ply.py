@@ -15,7 +15,7 @@ import numpy as np
 
 from camlidar.data.sensors import PointCloud
 from camlidar.errors import InputFormatError
-from camlidar.io.point_fields import cloud_from_fields
+from camlidar.io.point_fields import PointTime, cloud_from_fields
 
 __all__ = ["read_ply"]
 
@@ -41,10 +41,11 @@ _INTENSITY = ("intensity", "reflectivity", "reflectance", "scalar_intensity")
 
 
 def read_ply(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
-             intensity_field: str | None = None) -> PointCloud:
+             intensity_field: str | None = None, point_time: PointTime = "auto") -> PointCloud:
     """Read the vertices of a ``.ply`` file as a :class:`PointCloud` in ``frame``
     (``intensity_field``: the reflectivity's property, ``""`` none, None the first usual
-    one)."""
+    one; the time property as absolute seconds, ``point_time`` as for
+    :func:`~camlidar.io.pcd.read_pcd`)."""
     p = Path(path)
     try:
         raw = p.read_bytes()
@@ -120,11 +121,11 @@ def read_ply(path: str | Path, frame: str = "lidar", stamp: float = 0.0,
             if len(body) < offset + need:
                 raise InputFormatError(f"{p}: binary PLY truncated")
             arr = np.frombuffer(body[offset : offset + need], dtype=dt, count=count)
-        return _cloud(arr, p, frame, stamp, intensity_field)
+        return _cloud(arr, p, frame, stamp, intensity_field, point_time)
     raise InputFormatError(f"{p}: PLY has no vertex element")
 
 
 def _cloud(arr: Any, p: Path, frame: str, stamp: float,
-           intensity_field: str | None) -> PointCloud:
+           intensity_field: str | None, point_time: PointTime = "auto") -> PointCloud:
     return cloud_from_fields(arr, f"{p}: PLY", _INTENSITY, ("time", "timestamp"), frame, stamp,
-                             intensity_field)
+                             intensity_field, point_time)

@@ -44,7 +44,7 @@ from camlidar.errors import InputFormatError, InsufficientDataError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 from camlidar.io.camera_file import camera_from_ros
-from camlidar.io.point_fields import pick_field
+from camlidar.io.point_fields import PointTime, absolute_point_times, pick_field
 
 __all__ = [
     "BagTopic",
@@ -63,7 +63,6 @@ __all__ = [
 ]
 
 StampSource = Literal["header", "bag"]
-PointTime = Literal["auto", "relative", "absolute"]
 
 LASER_SCAN = "sensor_msgs/msg/LaserScan"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
@@ -394,37 +393,6 @@ def _field_values(msg: Any, rows: NDArray[np.uint8], name: str, topic: str) -> N
     return col.view(dt).reshape(-1).astype(dt.newbyteorder("="))
 
 
-def _point_times(
-    raw: NDArray[Any], stamp: float, mode: PointTime, name: str, topic: str
-) -> NDArray[np.float64]:
-    """Absolute per-point times in seconds.
-
-    Drivers disagree: Velodyne writes float seconds since the sweep stamp, Ouster and Livox
-    integer nanoseconds since it, Hesai and RoboSense float absolute seconds. Floats are read
-    as seconds (or nanoseconds above 1e12, which no clock in seconds reaches) and integers
-    as nanoseconds; ``auto`` takes values above 1e6 s (11 days) as absolute, smaller ones as
-    offsets from the message stamp.
-    """
-    v = raw.astype(np.float64)
-    if raw.dtype.kind == "f":
-        big = v.size > 0 and float(np.nanmax(np.abs(v))) > 1e12
-        t = v * 1e-9 if big else v
-    else:
-        t = v * 1e-9
-    if mode == "auto":
-        absolute = t.size > 0 and float(np.nanmax(np.abs(t))) > 1e6
-    elif mode in ("relative", "absolute"):
-        absolute = mode == "absolute"
-    else:
-        raise InputFormatError(
-            f"point_time: expected 'auto', 'relative' or 'absolute', got {mode!r}"
-        )
-    out = t if absolute else stamp + t
-    if not np.all(np.isfinite(out)):
-        raise InputFormatError(f"topic {topic!r}: PointCloud2 field {name!r} has non-finite times")
-    return out
-
-
 def _point_cloud(
     msg: Any, topic: str, stamp: float, frame: str, point_time: PointTime,
     fields: Mapping[str, str | None],
@@ -462,7 +430,8 @@ def _point_cloud(
         ring = _field_values(msg, rows, chosen["ring"], topic).astype(np.int64)[keep]
     if chosen["time"] is not None:
         raw = _field_values(msg, rows, chosen["time"], topic)[keep]
-        times = _point_times(raw, stamp, point_time, chosen["time"], topic)
+        times = absolute_point_times(raw, stamp, point_time,
+                                     f"topic {topic!r}: PointCloud2 field {chosen['time']!r}")
     return PointCloud(xyz[keep], intensity, ring, times, stamp, frame)
 
 

@@ -99,7 +99,7 @@ from camlidar.data.pushbroom import PushbroomDrive, PushbroomObservations
 from camlidar.data.rig import CameraRig
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image
-from camlidar.data.sweep_motion import deskew_with_trajectory, lidar_motion, lidar_twist
+from camlidar.data.sweep_motion import deskew_sweeps_to_images
 from camlidar.data.time_sync import SyncReport, clock_offset_option, pair_messages
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
@@ -370,8 +370,10 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
     deskew = _lidar_trajectory(path, options, lidar_frame, rd)
     deskew_note = None
     if deskew is not None:
-        clouds_kept, motions, twists, deskew_note = _deskewed(
-            deskew, clouds_kept, images_kept, f"{path}: topic {lidar_topic!r}", clock_offset)
+        traj, source = deskew
+        clouds_kept, motions, twists, deskew_note = deskew_sweeps_to_images(
+            traj, source, clouds_kept, images_kept, f"{path}: topic {lidar_topic!r}",
+            clock_offset)
     # labelled by the sweep's position on the lidar topic, so a frame can be found again
     frames = tuple(
         ScanImageFrame(clouds_kept[n], images_kept[n], f"{int(report.pairs[k][1]):04d}",
@@ -386,43 +388,6 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
     object.__setattr__(obs, "deskew_report", deskew_note)
     object.__setattr__(obs, "frames_report", frames_report)
     return _with_report(obs, report, reports)
-
-
-def _deskewed(
-    deskew: tuple[Trajectory, str], clouds: list[Any], shots: list[tuple[Image, ...]],
-    where: str, clock_offset: float = 0.0,
-) -> tuple[list[Any], list[tuple[np.ndarray, ...] | None], list[tuple[np.ndarray, ...] | None],
-           str]:
-    """Each sweep deskewed to its camera-0 image's time and, for a rig, each further
-    camera's lidar motion from that time to its own image's; every camera's (6,) lidar
-    twist at its image's time; with the report line. The image times are on the lidar's
-    clock: stamp + ``clock_offset``."""
-    traj, source = deskew
-    out, motions, shifts = [], [], []
-    twists: list[tuple[np.ndarray, ...] | None] = []
-    for n, (cloud, shot) in enumerate(zip(clouds, shots, strict=True)):
-        what = f"{where}: sweep {n} (stamp {cloud.stamp:.6f} s)"
-        times = [img.stamp + clock_offset for img in shot]
-        fixed, shift = deskew_with_trajectory(cloud, traj, times[0], what)
-        out.append(fixed)
-        shifts.append(shift)
-        # A rig's further cameras may take their images at other instants (cameras on
-        # separate clocks): the lidar's motion from camera 0's time to each one's.
-        motions.append(None if len(shot) == 1 else (np.eye(4), *(
-            lidar_motion(traj, times[0], t, f"{what}, camera {img.frame!r}")
-            for img, t in zip(shot[1:], times[1:], strict=True))))
-        twists.append(tuple(lidar_twist(traj, t, f"{what}, camera {img.frame!r}")
-                            for img, t in zip(shot, times, strict=True)))
-    note = (f"{len(out)} sweeps deskewed to their images' times with {source} "
-            f"(points moved by up to {100 * max(shifts):.1f} cm)")
-    if clock_offset != 0.0:
-        note += (f"; camera stamps {1000 * clock_offset:+.1f} ms as the lidar's clock "
-                 "(clock_offset)")
-    if len(shots[0]) > 1:
-        dt = max(abs(img.stamp - shot[0].stamp) for shot in shots for img in shot)
-        note += (f"; the rig's images are up to {1000 * dt:.1f} ms from camera 0's, the "
-                 "lidar's motion to each one's time applied per camera")
-    return out, motions, twists, note
 
 
 def _lidar_trajectory(path: Path, options: Mapping[str, Any], lidar_frame: str,
