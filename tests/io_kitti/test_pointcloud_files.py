@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.lib.recfunctions import repack_fields
 
 from camlidar.data.scan_image import ScanImageFrame, ScanImageObservations
 from camlidar.data.sensors import Image, PointCloud
@@ -106,6 +107,45 @@ def test_pcd_modes(tmp_path: Path, mode: str) -> None:
     assert np.array_equal(cloud.intensity, inten.astype(np.float64))
 
 
+def test_pcd_point_time_conventions(tmp_path: Path) -> None:
+    """Ouster-style uint32 ns offsets, Velodyne-style float32 s offsets and absolute float64
+    seconds all become absolute seconds, offsets counted from the stamp."""
+    n = 3
+    a = np.zeros(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("t", "<u4"),
+                           ("time", "<f4"), ("timestamp", "<f8")])
+    a["x"] = [1.0, 2.0, 3.0]
+    a["t"] = [0, 5_000_000, 10_000_000]
+    a["time"] = [0.0, 0.005, 0.01]
+    a["timestamp"] = 1.7e9 + np.array([0.0, 0.005, 0.01])
+    stamp = 1.7e9 - 0.5
+
+    def write(fields: tuple[str, ...]) -> Path:
+        arr = repack_fields(a[list(fields)])  # the chosen fields packed, in order
+        sizes = {"x": 4, "y": 4, "z": 4, "t": 4, "time": 4, "timestamp": 8}
+        types = {"t": "U"}
+        head = (f"VERSION 0.7\nFIELDS {' '.join(fields)}\n"
+                f"SIZE {' '.join(str(sizes[f]) for f in fields)}\n"
+                f"TYPE {' '.join(types.get(f, 'F') for f in fields)}\n"
+                f"COUNT {' '.join('1' for _ in fields)}\nWIDTH {n}\nHEIGHT 1\n"
+                f"POINTS {n}\nDATA binary\n")
+        p = tmp_path / f"{fields[-1]}.pcd"
+        p.write_bytes(head.encode() + arr.tobytes())
+        return p
+
+    ouster = write(("x", "y", "z", "t"))
+    np.testing.assert_allclose(read_pcd(ouster, stamp=stamp).time,
+                               stamp + np.array([0.0, 5e-3, 1e-2]), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(read_pcd(ouster, stamp=stamp, point_time="absolute").time,
+                               [0.0, 5e-3, 1e-2], rtol=0, atol=1e-12)
+    velodyne = write(("x", "y", "z", "time"))
+    np.testing.assert_allclose(read_pcd(velodyne, stamp=stamp).time,
+                               stamp + a["time"].astype(np.float64), rtol=0, atol=1e-6)
+    hesai = write(("x", "y", "z", "timestamp"))
+    assert np.array_equal(read_pcd(hesai, stamp=stamp).time, a["timestamp"])
+    with pytest.raises(InputFormatError, match="point_time: expected"):
+        read_pcd(hesai, point_time="later")  # type: ignore[arg-type]
+
+
 def test_pcd_corrupt(tmp_path: Path) -> None:
     xyz, inten = _points()
     p = tmp_path / "c.pcd"
@@ -174,7 +214,8 @@ def test_scan_image_dataset_round_trip(tmp_path: Path) -> None:
         1.5,
         "lidar",
     )
-    imgs = tuple(Image(rng.integers(0, 255, (24, 32), dtype=np.uint8), 1.5, c.frame) for c in cams)
+    imgs = tuple(Image(rng.integers(0, 255, (24, 32), dtype=np.uint8), t, c.frame)
+                 for c, t in zip(cams, (1.55, 1.58), strict=True))
     obs = ScanImageObservations(
         cams, (np.eye(4), T1), (ScanImageFrame(cloud, imgs, "a"),), "lidar", np.eye(4), "test"
     )
@@ -182,6 +223,9 @@ def test_scan_image_dataset_round_trip(tmp_path: Path) -> None:
     back = load_dataset(tmp_path / "ds").observations
     assert np.array_equal(back.frames[0].cloud.xyz, cloud.xyz)
     assert np.array_equal(back.frames[0].cloud.ring, cloud.ring)
+    # absolute times below the stamp, and each image's own stamp, come back as written
+    assert np.array_equal(back.frames[0].cloud.time, cloud.time)
+    assert [im.stamp for im in back.frames[0].images] == [1.55, 1.58]
     assert np.array_equal(back.frames[0].images[1].pixels, imgs[1].pixels)
     assert np.array_equal(back.T_cam_rig[1], T1) and back.cameras[1] == cams[1]
     one = load_dataset(tmp_path / "ds", {"cameras": "1"}).observations
