@@ -11,6 +11,7 @@ from typing import NoReturn
 # name -> (module, one-line help). Each module has add_arguments(parser) and run(args) -> int.
 COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("camlidar.cli.simulate", "simulate a dataset with exact ground truth"),
+    "index": ("camlidar.cli.index", "write a dataset.yaml over your own clouds and images"),
     "calibrate": ("camlidar.cli.calibrate", "run a calibration method on a dataset"),
     "evaluate": ("camlidar.cli.evaluate", "compare a result with the ground truth"),
     "overlay": ("camlidar.cli.overlay", "draw laser points projected into the image"),

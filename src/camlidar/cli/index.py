@@ -1,0 +1,73 @@
+"""``camlidar index FOLDER --clouds GLOB --images GLOB [GLOB ...] --camera FILE``:
+write ``FOLDER/dataset.yaml`` over a user's own clouds and images, paired by the stamps in
+their file names (:mod:`camlidar.io.file_index`)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", metavar="FOLDER",
+                   help="the recording's folder; dataset.yaml is written there")
+    p.add_argument("--clouds", required=True, metavar="GLOB",
+                   help="glob of the cloud files inside FOLDER, e.g. 'lidar/*.pcd' (.pcd, .ply, "
+                        "KITTI .bin), named by time (1700000000.123456.pcd, ...ns.pcd) or "
+                        "frame number (000123.pcd)")
+    p.add_argument("--images", required=True, nargs="+", metavar="GLOB",
+                   help="glob of each camera's images inside FOLDER, camera 0 first")
+    p.add_argument("--camera", required=True, metavar="FILE",
+                   help="the camera file, relative to FOLDER or absolute: a ROS camera_info "
+                        "YAML for one camera, a Kalibr camchain for one or several")
+    p.add_argument("--tolerance", type=float, default=0.05, metavar="S",
+                   help="seconds within which an image and a cloud pair up (default 0.05, "
+                        "half a 10 Hz sweep)")
+    p.add_argument("--init", metavar="FILE",
+                   help="a result file whose first extrinsic (T_cam0_lidar) is the starting "
+                        "guess (else give --init to calibrate)")
+    p.add_argument("--force", action="store_true", help="replace an existing dataset.yaml")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import numpy as np
+    import yaml
+
+    from camlidar.errors import InputFormatError
+    from camlidar.io.atomic import write_text_atomic
+    from camlidar.io.calibration_file import load_result
+    from camlidar.io.camera_file import read_camera_file
+    from camlidar.io.file_index import index_files
+
+    folder = Path(args.folder)
+    if not folder.is_dir():
+        raise InputFormatError(f"{folder}: not a folder")
+    out = folder / "dataset.yaml"
+    if out.exists() and not args.force:
+        raise InputFormatError(f"{out} exists (--force replaces it)")
+    n_cams = len(args.images)
+    # the camera file read now, so that a wrong one fails before anything is written
+    count = len(read_camera_file(folder / args.camera)[0])
+    if count != n_cams:
+        raise InputFormatError(
+            f"--camera: {n_cams} image pattern(s) need "
+            + ("one camera file" if n_cams == 1 else
+               f"one Kalibr camchain of {n_cams} cameras (it says how the cameras sit; "
+               "camera_info files do not)")
+            + f"; {args.camera} holds {count}")
+    nominal = None
+    if args.init:
+        nominal = np.asarray(load_result(args.init).primary.T).tolist()
+    index = index_files(folder, args.clouds, args.images, args.tolerance)
+    doc = {"camlidar_dataset": 1, "kind": "scan-image",
+           "cameras": args.camera,
+           "nominal": nominal,
+           "nominal_source": f"--init {args.init}" if args.init else "",
+           "frames": index.frames}
+    write_text_atomic(out, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+    print(index.summary())
+    print(f"wrote {out}")
+    if nominal is None:
+        print(f"next: camlidar calibrate mi {folder} --init GUESS.yaml -o result.yaml")
+    return 0

@@ -1,0 +1,190 @@
+"""``camlidar index``: a ``dataset.yaml`` over a folder of own files, paired by the stamps in
+their names (README, "Your own files")."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from camlidar.cli.main import main
+from camlidar.data.extrinsic import Extrinsic
+from camlidar.data.result import CalibrationResult
+from camlidar.errors import InputFormatError
+from camlidar.geometry import se3
+from camlidar.io.calibration_file import load_result, save_result
+from camlidar.io.dataset import load_dataset
+from camlidar.io.file_index import index_files, stamp_from_name
+from camlidar.io.image_file import write_png
+from camlidar.io.scan_image_dataset import write_pcd_binary
+from camlidar.sim.registry import SimulatedDataset
+from camlidar.sim.spinning_lidar import simulate_spinning_lidar
+
+T_START = 1_700_000_000.0  # the recording's clock: seconds since 1970
+CAMERA_DELAY = 0.012  # each image stamped 12 ms after its sweep
+
+
+@pytest.mark.parametrize(("name", "value", "is_time"), [
+    ("1700000000.123456.pcd", 1700000000.123456, True),
+    ("cloud_1700000000.10.ply", 1700000000.10, True),
+    ("1700000000123.png", 1700000000.123, True),
+    ("1700000000123456.png", 1700000000.123456, True),
+    ("1700000000123456789.jpg", 1700000000.123456789, True),
+    ("1700000000.bin", 1700000000.0, True),
+    ("000123.pcd", 123.0, False),
+    ("left_0042.png", 42.0, False),
+])
+def test_stamps_from_file_names(name: str, value: float, is_time: bool) -> None:
+    got, kind = stamp_from_name(name)
+    # the double nearest the decimal stamp, as the literal is (float64 resolves 0.24 us there)
+    assert kind is is_time and got == value
+
+
+@pytest.mark.parametrize(("name", "match"), [
+    ("cloud.pcd", "holds no number"),
+    ("17000000001.pcd", "11 digits: not a frame number"),
+])
+def test_names_without_a_usable_number_are_refused(name: str, match: str) -> None:
+    with pytest.raises(InputFormatError, match=match):
+        stamp_from_name(name)
+
+
+def _ros_yaml(cam: Any) -> str:
+    K = np.asarray(cam.K)
+    dist = [float(v) for v in np.r_[np.asarray(cam.dist, dtype=float), np.zeros(5)][:5]]
+    return yaml.safe_dump({
+        "image_width": cam.width, "image_height": cam.height, "camera_name": "sim",
+        "camera_matrix": {"rows": 3, "cols": 3, "data": K.reshape(-1).tolist()},
+        "distortion_model": "plumb_bob",
+        "distortion_coefficients": {"rows": 1, "cols": 5, "data": dist}})
+
+
+def _camchain(cams: Any, T_cam_rig: Any) -> str:
+    doc = {}
+    for k, (cam, T) in enumerate(zip(cams, T_cam_rig, strict=True)):
+        fx, fy, cx, cy = (float(cam.K[0, 0]), float(cam.K[1, 1]), float(cam.K[0, 2]),
+                          float(cam.K[1, 2]))
+        d = [float(v) for v in np.r_[np.asarray(cam.dist, dtype=float), np.zeros(4)][:4]]
+        entry: dict[str, Any] = {"camera_model": "pinhole", "intrinsics": [fx, fy, cx, cy],
+                                 "distortion_model": "radtan", "distortion_coeffs": d,
+                                 "resolution": [cam.width, cam.height]}
+        if k:  # T_cn_cnm1: camera k-1's points into camera k
+            entry["T_cn_cnm1"] = (np.asarray(T) @ se3.inverse(T_cam_rig[k - 1])).tolist()
+        doc[f"cam{k}"] = entry
+    return yaml.safe_dump(doc)
+
+
+def _recording(folder: Path, ds: SimulatedDataset, names: str = "time") -> None:
+    """The simulated frames as a recorder writes them: ``lidar/<ns>.pcd`` and
+    ``cam<k>/<s>.png`` 12 ms later (``names="time"``), or ``lidar/000k.pcd`` and
+    ``cam<k>/000k.png``; camera 0 has one more image than there are sweeps."""
+    obs = ds.observations
+    (folder / "lidar").mkdir(parents=True)
+    for k in range(len(obs.cameras)):
+        (folder / f"cam{k}").mkdir()
+    for n, fr in enumerate(obs.frames):
+        t = T_START + 0.5 * n
+        cloud_name = f"{round(t * 1e9)}.pcd" if names == "time" else f"{n:04d}.pcd"
+        write_pcd_binary(folder / "lidar" / cloud_name, fr.cloud)
+        for k, img in enumerate(fr.images):
+            img_name = (f"{t + CAMERA_DELAY + 0.001 * k:.6f}.png" if names == "time"
+                        else f"{n:04d}.png")
+            write_png(folder / f"cam{k}" / img_name, img.pixels)
+    extra = (f"{T_START + 0.5 * len(obs.frames):.6f}.png" if names == "time"
+             else f"{len(obs.frames):04d}.png")
+    write_png(folder / "cam0" / extra, obs.frames[0].images[0].pixels)
+
+
+@pytest.fixture(scope="module")
+def garage() -> SimulatedDataset:
+    return simulate_spinning_lidar(1, scene="garage", n_scans=6, width=414, height=125)
+
+
+def test_an_indexed_recording_reads_and_calibrates(
+        tmp_path: Path, garage: SimulatedDataset, capsys: pytest.CaptureFixture[str]) -> None:
+    folder = tmp_path / "run"
+    _recording(folder, garage)
+    (folder / "ost.yaml").write_text(_ros_yaml(garage.observations.cameras[0]))
+    rc = main(["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
+               "--camera", "ost.yaml"])
+    printed = capsys.readouterr().out
+    assert rc == 0, printed
+    assert "6 frames, paired by the times in the file names" in printed
+    assert "kept 6 cam0-lidar pairs within 50 ms" in printed
+    assert f"next: camlidar calibrate mi {folder} --init" in printed
+    obs = load_dataset(folder).observations
+    assert len(obs.frames) == 6 and obs.nominal is None
+    for n, (fr, src) in enumerate(zip(obs.frames, garage.observations.frames, strict=True)):
+        assert np.array_equal(fr.cloud.xyz, src.cloud.xyz)
+        assert np.array_equal(fr.images[0].pixels, src.images[0].pixels)
+        assert fr.cloud.stamp == round((T_START + 0.5 * n) * 1e9) / 10**9
+        assert fr.images[0].stamp == pytest.approx(fr.cloud.stamp + CAMERA_DELAY, abs=1e-6)
+    assert obs.cameras[0].K.tolist() == garage.observations.cameras[0].K.tolist()
+
+    # the starting guess from a result file, then `calibrate` needs nothing more
+    assert garage.observations.nominal is not None
+    guess = tmp_path / "guess.yaml"
+    save_result(CalibrationResult("guess", (Extrinsic(garage.observations.nominal, "cam0",
+                                                      "lidar"),)), guess)
+    assert main(["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
+                 "--camera", "ost.yaml", "--init", str(guess)]) == 1
+    assert "exists (--force replaces it)" in capsys.readouterr().err
+    assert main(["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
+                 "--camera", "ost.yaml", "--init", str(guess), "--force"]) == 0
+    out = tmp_path / "r.yaml"
+    assert main(["calibrate", "mi", str(folder), "-o", str(out)]) == 0
+    d = se3.se3_log(load_result(out).primary.T @ se3.inverse(garage.truth.primary.T))
+    # the bounds of the garage written by hand (test_own_files.py)
+    assert np.degrees(np.linalg.norm(d[3:])) < 0.2 and np.linalg.norm(d[:3]) < 0.02, d
+
+
+def test_frame_numbers_and_a_rig_from_a_camchain(tmp_path: Path) -> None:
+    rig = simulate_spinning_lidar(0, scene="street", n_scans=3, cameras=2, width=138,
+                                  height=42)
+    obs = rig.observations
+    folder = tmp_path / "numbered"
+    _recording(folder, rig, names="number")
+    (folder / "camchain.yaml").write_text(_camchain(obs.cameras, obs.T_cam_rig))
+    # camera 1 misses frame 1: that frame is dropped, the others kept
+    (folder / "cam1" / "0001.png").unlink()
+    assert main(["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
+                 "cam1/*.png", "--camera", "camchain.yaml"]) == 0
+    back = load_dataset(folder).observations
+    assert [f.label for f in back.frames] == ["0000", "0002"]
+    for fr, n in zip(back.frames, (0, 2), strict=True):
+        assert np.array_equal(fr.cloud.xyz, obs.frames[n].cloud.xyz)
+        assert all(np.array_equal(a.pixels, b.pixels)
+                   for a, b in zip(fr.images, obs.frames[n].images, strict=True))
+    np.testing.assert_allclose(back.T_cam_rig[1], obs.T_cam_rig[1], rtol=0, atol=1e-12)
+
+
+def test_index_mistakes_are_refused_and_nothing_is_written(
+        tmp_path: Path, garage: SimulatedDataset, capsys: pytest.CaptureFixture[str]) -> None:
+    folder = tmp_path / "run"
+    _recording(folder, garage)
+    (folder / "ost.yaml").write_text(_ros_yaml(garage.observations.cameras[0]))
+    cases = [
+        (["--clouds", "velodyne/*.pcd", "--images", "cam0/*.png", "--camera", "ost.yaml"],
+         "clouds: no file matches 'velodyne/*.pcd'"),
+        (["--clouds", "cam0/*.png", "--images", "cam0/*.png", "--camera", "ost.yaml"],
+         "is not a cloud file camlidar reads"),
+        (["--clouds", "/elsewhere/*.pcd", "--images", "cam0/*.png", "--camera", "ost.yaml"],
+         "give a pattern inside"),
+        (["--clouds", "lidar/*.pcd", "--images", "cam0/*.png", "cam0/*.png", "--camera",
+          "ost.yaml"], "2 image pattern(s) need one Kalibr camchain of 2 cameras"),
+        (["--clouds", "lidar/*.pcd", "--images", "cam0/*.png", "--camera", "ost.yaml",
+          "--tolerance", "0.005"], "no frame paired: no image within 5 ms of a cloud"),
+        (["--clouds", "lidar/*.pcd", "--images", "cam0/*.png", "--camera", "none.yaml"],
+         "none.yaml"),
+    ]
+    for extra, msg in cases:
+        assert main(["index", str(folder), *extra]) == 1, extra
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and msg in err, (extra, err)
+        assert not (folder / "dataset.yaml").exists()
+    (folder / "cam0" / "0007.png").write_bytes(b"")
+    with pytest.raises(InputFormatError, match="mixes names with times and frame numbers"):
+        index_files(folder, "lidar/*.pcd", ["cam0/*.png"])
