@@ -16,10 +16,11 @@ from camlidar.data.result import CalibrationResult
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.io.calibration_file import load_result, save_result
-from camlidar.io.dataset import load_dataset
+from camlidar.io.dataset import load_dataset, write_dataset
 from camlidar.io.file_index import index_files, stamp_from_name
 from camlidar.io.image_file import write_png
 from camlidar.io.scan_image_dataset import write_pcd_binary
+from camlidar.sim.board_3d import simulate_board_3d
 from camlidar.sim.registry import SimulatedDataset
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
@@ -188,3 +189,44 @@ def test_index_mistakes_are_refused_and_nothing_is_written(
     (folder / "cam0" / "0007.png").write_bytes(b"")
     with pytest.raises(InputFormatError, match="mixes names with times and frame numbers"):
         index_files(folder, "lidar/*.pcd", ["cam0/*.png"])
+
+
+def test_board_views_for_checkerboard_3d(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    sim = simulate_board_3d(5, n_views=6, range_noise=0.0, image_noise=0.0, supersample=3)
+    obs = sim.observations
+    folder = tmp_path / "boards"
+    (folder / "lidar").mkdir(parents=True)
+    (folder / "cam").mkdir()
+    for n, v in enumerate(obs.views):
+        write_pcd_binary(folder / f"lidar/{n:06d}.pcd", v.cloud)
+        write_png(folder / f"cam/{n:06d}.png", v.image.pixels)
+    (folder / "ost.yaml").write_text(_ros_yaml(obs.camera))
+    args = ["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam/*.png",
+            "--camera", "ost.yaml"]
+    b = obs.board
+    assert main([*args, "--board", f"{b.cols},{b.rows},{b.square}"]) == 0
+    assert f"next: camlidar calibrate checkerboard-3d {folder} -o" in capsys.readouterr().out
+    back = load_dataset(folder).observations
+    assert back.board == obs.board and len(back.views) == 6
+    for v, w in zip(back.views, obs.views, strict=True):
+        assert np.array_equal(v.cloud.xyz, w.cloud.xyz)
+        assert np.array_equal(v.image.pixels, w.image.pixels)
+    # the same calibration, bit for bit, as of the simulator's own dataset folder
+    out, ref = tmp_path / "r.yaml", tmp_path / "ref.yaml"
+    write_dataset("board-scan", obs, tmp_path / "sim")
+    assert main(["calibrate", "checkerboard-3d", str(folder), "-o", str(out)]) == 0
+    assert main(["calibrate", "checkerboard-3d", str(tmp_path / "sim"), "-o", str(ref)]) == 0
+    T = load_result(out).primary.T
+    assert np.array_equal(T, load_result(ref).primary.T)
+    # measured: 0.29 cm / 0.17 deg from the truth (six noise-free views)
+    d = se3.se3_log(T @ se3.inverse(sim.truth.primary.T))
+    assert np.linalg.norm(d[:3]) < 1e-2 and np.degrees(np.linalg.norm(d[3:])) < 0.5, d
+    capsys.readouterr()
+    for extra, msg in ((["--board", "7x5"], "--board: expected COLS,ROWS,SQUARE"),
+                       (["--board", "7,5,0"], "a positive square in metres"),
+                       (["--board", "7,5,0.1", "--init", str(out)],
+                        "checkerboard-3d needs no starting guess")):
+        assert main([*args, "--force", *extra]) == 1
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and msg in err, err

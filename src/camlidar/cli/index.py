@@ -25,6 +25,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", metavar="FILE",
                    help="a result file whose first extrinsic (T_cam0_lidar) is the starting "
                         "guess (else give --init to calibrate)")
+    p.add_argument("--board", metavar="COLS,ROWS,SQUARE",
+                   help="checkerboard views for checkerboard-3d instead (kind board-scan): "
+                        "the board's inner corners (OpenCV's pattern size) and square, "
+                        "metres, e.g. 7,5,0.1; one camera")
     p.add_argument("--force", action="store_true", help="replace an existing dataset.yaml")
 
 
@@ -56,18 +60,45 @@ def run(args: argparse.Namespace) -> int:
                f"one Kalibr camchain of {n_cams} cameras (it says how the cameras sit; "
                "camera_info files do not)")
             + f"; {args.camera} holds {count}")
+    board = None if args.board is None else _board(args.board, n_cams, args.init)
     nominal = None
     if args.init:
         nominal = np.asarray(load_result(args.init).primary.T).tolist()
     index = index_files(folder, args.clouds, args.images, args.tolerance)
-    doc = {"camlidar_dataset": 1, "kind": "scan-image",
-           "cameras": args.camera,
-           "nominal": nominal,
-           "nominal_source": f"--init {args.init}" if args.init else "",
-           "frames": index.frames}
+    doc: dict[str, object] = {"camlidar_dataset": 1}
+    if board is None:
+        doc.update(kind="scan-image", cameras=args.camera, nominal=nominal,
+                   nominal_source=f"--init {args.init}" if args.init else "",
+                   frames=index.frames)
+        hint = ("mi", "" if nominal is not None else " --init GUESS.yaml")
+    else:
+        # one view per frame: the board stands still, so the image's own stamp is not kept
+        views = [{k: f[k] for k in ("label", "stamp", "cloud") if k in f}
+                 | {"image": f["images"][0]} for f in index.frames]
+        doc.update(kind="board-scan", camera=args.camera, board=board, views=views)
+        hint = ("checkerboard-3d", "")
     write_text_atomic(out, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     print(index.summary())
     print(f"wrote {out}")
-    if nominal is None:
-        print(f"next: camlidar calibrate mi {folder} --init GUESS.yaml -o result.yaml")
+    print(f"next: camlidar calibrate {hint[0]} {folder}{hint[1]} -o result.yaml")
     return 0
+
+
+def _board(text: str, n_cams: int, init: str | None) -> dict[str, float | int]:
+    """``--board COLS,ROWS,SQUARE`` as the board-scan reader's ``board`` field."""
+    from camlidar.errors import InputFormatError
+
+    parts = text.split(",")
+    try:
+        cols, rows, square = int(parts[0]), int(parts[1]), float(parts[2])
+    except (ValueError, IndexError):
+        raise InputFormatError(f"--board: expected COLS,ROWS,SQUARE (e.g. 7,5,0.1), got "
+                               f"{text!r}") from None
+    if len(parts) != 3 or cols < 2 or rows < 2 or not square > 0:
+        raise InputFormatError(f"--board: expected at least 2 x 2 inner corners and a "
+                               f"positive square in metres, got {text!r}")
+    if n_cams != 1:
+        raise InputFormatError("--board: board views are seen by one camera (one --images)")
+    if init is not None:
+        raise InputFormatError("--init: checkerboard-3d needs no starting guess")
+    return {"cols": cols, "rows": rows, "square": square}
