@@ -114,7 +114,7 @@ def test_kitti_deskewed_from_its_oxts_trajectory(shared_data: Path, tmp_path: Pa
         d = np.linalg.norm(a.cloud.xyz - b.cloud.xyz, axis=1)
         # measured: medians 0.3-1.2 cm, 99th percentiles 2.0-9.2 cm (the points move by up
         # to 89 cm); the sweep taken anticlockwise: medians 14-27 cm. (The mounting inverted
-        # would pass: the IMU sits nearly unrotated 1.1 m from the Velodyne, a lever arm
+        # would pass: the IMU sits 1.18 m from the Velodyne, turned 0.86 deg, a lever arm
         # that hardly changes a 0.1 s sweep's motion.)
         assert np.median(d) < 0.015 and np.percentile(d, 99) < 0.12, (a.label, np.median(d))
     T0 = se3.se3_exp(np.r_[0.04, -0.03, 0.03, np.radians([2.0, -1.5, 1.5])]) @ planar.nominal
