@@ -806,9 +806,7 @@ class HistogramCost:
                        partial(_histogram_image, g, contrast_px, blur_px, bins, cache))
                 for g in pairs.grey]
         self._imgs = imgs
-        # a cost built again on the same images (another stage) shares their flat buffer
-        self._flat, self._off, self._wh = cached(cache, "flat images", tuple(imgs), (),
-                                                 partial(_flat_images, imgs))
+        self._flat, self._off, self._wh = _flat_images(imgs)
         self._bandwidth: tuple[float, float] | None = None
         self._weights: tuple[F64, F64] | None = None
         # Fewest votes a candidate needs for a score (else -inf): a statistic of a handful of
@@ -992,8 +990,7 @@ class EdgeCost:
                        partial(_edge_image, g, blur_px, cache))
                 for g in pairs.grey]
         self._imgs = imgs
-        self._flat, self._off, self._wh = cached(cache, "flat images", tuple(imgs), (),
-                                                 partial(_flat_images, imgs))
+        self._flat, self._off, self._wh = _flat_images(imgs)
 
     @property
     def n_points(self) -> int:
