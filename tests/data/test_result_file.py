@@ -100,3 +100,36 @@ def test_failed_write_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyP
         cf.save_result(_result(), target)
     assert target.read_text() == "old contents"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["result.yaml"]
+
+
+def test_a_guess_written_by_hand_may_give_xyz_rpy(tmp_path: Path) -> None:
+    """An initial guess needs no 4x4 matrix: six numbers, as the result file prints them;
+    the README's example is the camera of its own-files ``nominal``."""
+    readme = Path(__file__).resolve().parents[2] / "README.md"
+    if not readme.is_file():
+        pytest.skip("README.md is not beside the tests")
+    (block,) = [b.split("```", 1)[0] for b in readme.read_text(encoding="utf-8").split(
+        "```yaml\n")[1:] if "\nmethod: guess\n" in b]
+    p = tmp_path / "guess.yaml"
+    p.write_text(block)
+    nominal = np.array([[0, -1, 0, 0.0], [0, 0, -1, -0.08], [1, 0, 0, -0.27], [0, 0, 0, 1]])
+    np.testing.assert_allclose(load_result(p).primary.T, nominal, rtol=0, atol=1e-4)
+    T = se3.transform_from_xyz_rpy([0.05, -0.08, -0.27, -1.5708, 0.0, -1.5708])
+    # a written result's xyz_rpy gives back its T (to the angles' rounding) when T is cut
+    save_result(CalibrationResult("r", (Extrinsic(T, "cam0", "lidar"),)), tmp_path / "r.yaml")
+    doc = yaml.safe_load((tmp_path / "r.yaml").read_text())
+    del doc["extrinsics"][0]["T"]
+    (tmp_path / "cut.yaml").write_text(yaml.safe_dump(doc))
+    np.testing.assert_allclose(load_result(tmp_path / "cut.yaml").primary.T, T, rtol=0,
+                               atol=1e-14)
+    for value, msg in (("[0.1, 0.2]", r"xyz_rpy: expected 6 numbers"),
+                       ("[0, 0, 0, .nan, 0, 0]", "xyz_rpy: contains NaN"),
+                       ("[a, b, c, d, e, f]", "xyz_rpy: not a numeric")):
+        p.write_text("camlidar_calibration: 1\nmethod: guess\nextrinsics:\n"
+                     f"- {{parent: cam0, child: lidar, xyz_rpy: {value}}}\n")
+        with pytest.raises(InputFormatError, match=msg):
+            load_result(p)
+    p.write_text("camlidar_calibration: 1\nmethod: guess\nextrinsics:\n"
+                 "- {parent: cam0, child: lidar}\n")
+    with pytest.raises(InputFormatError, match=r"missing field 'T' .*xyz_rpy instead"):
+        load_result(p)

@@ -35,7 +35,8 @@ _HEADER = """\
 # xyz_rpy: [x, y, z, roll, pitch, yaw] in metres and radians of the same T,
 #   R = Rz(yaw) @ Ry(pitch) @ Rx(roll) (extrinsic x-y-z Euler angles).
 # quaternion_xyzw: unit quaternion (x, y, z, w) of the rotation of T.
-# Only T is read back; xyz_rpy and quaternion_xyzw are for people and other tools.
+# T is read back; xyz_rpy only where T is left out (a guess written by hand), and
+#   quaternion_xyzw never: they are for people and other tools.
 """
 
 
@@ -131,8 +132,18 @@ def parse_result(doc: Any, source: str = "result") -> CalibrationResult:
         parent, child = _field(item, "parent", where), _field(item, "child", where)
         if not isinstance(parent, str) or not isinstance(child, str):
             raise InputFormatError(f"{where}: 'parent' and 'child' must be frame names")
-        T = se3.validate_transform(_matrix(_field(item, "T", where), (4, 4), f"{where}.T"),
-                                   f"{where}.T")
+        if "T" not in item and "xyz_rpy" not in item:
+            raise InputFormatError(f"{where}: missing field 'T' (a 4x4 matrix; a guess written "
+                                   "by hand may give xyz_rpy instead)")
+        if "T" in item:
+            T = se3.validate_transform(_matrix(item["T"], (4, 4), f"{where}.T"), f"{where}.T")
+        else:
+            # a guess written by hand: six numbers rather than a 4x4 matrix
+            v = item["xyz_rpy"]
+            if not isinstance(v, list) or len(v) != 6:
+                raise InputFormatError(f"{where}.xyz_rpy: expected 6 numbers [x, y, z, roll, "
+                                       f"pitch, yaw] (metres, radians), got {v!r}")
+            T = se3.transform_from_xyz_rpy(_matrix([v], (1, 6), f"{where}.xyz_rpy")[0])
         cov_raw = item.get("covariance")
         cov = None
         if cov_raw is not None:
