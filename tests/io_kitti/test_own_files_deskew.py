@@ -76,15 +76,16 @@ def _write_timed_pcd(path: Path, cloud: PointCloud) -> None:
 
 
 def write_own_drive(folder: Path, ds: SimulatedDataset, span: float = 0.07,
-                    times: bool = True) -> dict[str, Any]:
+                    times: bool = True, t0: float = 0.0) -> dict[str, Any]:
     """The turning drive as a user's folder; returns the ``dataset.yaml`` written. Poses at
-    100 Hz ``span`` s either side of each image's time (a sweep spans 0.05 s either side)."""
+    100 Hz ``span`` s either side of each image's time (a sweep spans 0.05 s either side);
+    ``t0`` seconds added to every stamp (the clouds' time fields are offsets)."""
     obs = ds.observations
     (folder / "clouds").mkdir(parents=True)
     (folder / "images").mkdir()
     frames, stamps, poses = [], [], []
     for k, fr in enumerate(obs.frames):
-        dt = _shift(k)
+        dt = _shift(k) + t0
         (img,) = fr.images
         if times:
             _write_timed_pcd(folder / f"clouds/{k:04d}.pcd", fr.cloud)
@@ -223,3 +224,49 @@ def test_bad_motion_input_is_refused_by_name(
         load_dataset(ds, {"deskew": True})
     with pytest.raises(InputFormatError, match="clock_offset: needs a dataset trajectory"):
         load_dataset(ds, {"clock_offset": 0.01})
+
+
+def test_camlidar_index_writes_the_trajectory_fields(
+        tmp_path: Path, turning: SimulatedDataset,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """The same drive with its files named by their stamps, indexed with ``--trajectory``
+    and ``--body-lidar``: the same deskewed sweeps as the hand-written dataset.yaml."""
+    # on a clock since 1970, as recorders name their files (stamps near 0 read as numbers)
+    drive = tmp_path / "hand"
+    hand = write_own_drive(drive, turning, t0=1_700_000_000.0)
+    named = tmp_path / "named"
+    (named / "lidar").mkdir(parents=True)
+    (named / "cam0").mkdir()
+    (named / "base.tum").write_bytes((drive / "base.tum").read_bytes())
+    (named / "ost.yaml").write_text(yaml.safe_dump({
+        "image_width": turning.observations.cameras[0].width,
+        "image_height": turning.observations.cameras[0].height,
+        "camera_matrix": {"rows": 3, "cols": 3,
+                          "data": np.asarray(turning.observations.cameras[0].K).ravel().tolist()},
+        "distortion_model": "plumb_bob",
+        "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5}}))
+    for f in hand["frames"]:
+        (named / "lidar" / f"{round(f['stamp'] * 1e9)}.pcd").write_bytes(
+            (drive / f["cloud"]).read_bytes())
+        (named / "cam0" / f"{f['image_stamps'][0]:.6f}.png").write_bytes(
+            (drive / f["images"][0]).read_bytes())
+    args = ["index", str(named), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
+            "--camera", "ost.yaml"]
+    assert main([*args, "--trajectory", "base.tum", "--body-lidar", "0.8,0,1.7,0,0,0.02"]) == 0
+    capsys.readouterr()
+    doc = yaml.safe_load((named / "dataset.yaml").read_text())
+    assert doc["trajectory"] == "base.tum"
+    assert np.array_equal(np.array(doc["T_body_lidar"]), T_BASE_LIDAR)
+    obs, want = load_dataset(named).observations, load_dataset(drive).observations
+    assert obs.deskew_report.startswith(  # type: ignore[attr-defined]
+        "6 sweeps deskewed to their images' times with trajectory 'base.tum'")
+    for a, b in zip(obs.frames, want.frames, strict=True):
+        # the names hold the stamps to 1 ns (clouds) and 1 us (images)
+        assert np.max(np.abs(a.cloud.xyz - b.cloud.xyz)) < 1e-5
+    for extra, msg in ((["--body-lidar", "0.8,0,1.7"], "--body-lidar: needs --trajectory"),
+                       (["--trajectory", "base.tum", "--body-lidar", "0.8,0,1.7"],
+                        "--body-lidar: expected X,Y,Z,ROLL,PITCH,YAW"),
+                       (["--trajectory", "none.tum"], "none.tum")):
+        assert main([*args, "--force", *extra]) == 1
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and msg in err, err

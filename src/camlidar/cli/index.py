@@ -5,6 +5,8 @@ their file names (:mod:`camlidar.io.file_index`)."""
 from __future__ import annotations
 
 import argparse
+import math
+from pathlib import Path
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,6 +27,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--init", metavar="FILE",
                    help="a result file whose first extrinsic (T_cam0_lidar) is the starting "
                         "guess (else give --init to calibrate)")
+    p.add_argument("--trajectory", metavar="FILE",
+                   help="poses of the lidar, or of a body it is mounted on (--body-lidar), as a "
+                        "TUM file inside FOLDER: every sweep is then deskewed to its image's "
+                        "time from its points' time field")
+    p.add_argument("--body-lidar", metavar="X,Y,Z,ROLL,PITCH,YAW",
+                   help="with --trajectory: the lidar in the body's frame (T_body_lidar), "
+                        "metres and radians as xyz_rpy (default: the poses are the lidar's)")
     p.add_argument("--board", metavar="COLS,ROWS,SQUARE",
                    help="checkerboard views for checkerboard-3d instead (kind board-scan): "
                         "the board's inner corners (OpenCV's pattern size) and square, "
@@ -33,8 +42,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     import numpy as np
     import yaml
 
@@ -61,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
                "camera_info files do not)")
             + f"; {args.camera} holds {count}")
     board = None if args.board is None else _board(args.board, n_cams, args.init)
+    motion = _motion(folder, args.trajectory, args.body_lidar, board is not None)
     nominal = None
     if args.init:
         nominal = np.asarray(load_result(args.init).primary.T).tolist()
@@ -68,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     doc: dict[str, object] = {"camlidar_dataset": 1}
     if board is None:
         doc.update(kind="scan-image", cameras=args.camera, nominal=nominal,
-                   nominal_source=f"--init {args.init}" if args.init else "",
+                   nominal_source=f"--init {args.init}" if args.init else "", **motion,
                    frames=index.frames)
         hint = ("mi", "" if nominal is not None else " --init GUESS.yaml")
     else:
@@ -102,3 +110,31 @@ def _board(text: str, n_cams: int, init: str | None) -> dict[str, float | int]:
     if init is not None:
         raise InputFormatError("--init: checkerboard-3d needs no starting guess")
     return {"cols": cols, "rows": rows, "square": square}
+
+
+def _motion(folder: Path, trajectory: str | None, body_lidar: str | None, board: bool
+            ) -> dict[str, object]:
+    """``--trajectory`` / ``--body-lidar`` as the scan-image reader's fields (the poses read
+    now, so that a wrong file fails before anything is written)."""
+    from camlidar.errors import InputFormatError
+    from camlidar.geometry import se3
+    from camlidar.io.pose_file import read_pose_file
+
+    if trajectory is None:
+        if body_lidar is not None:
+            raise InputFormatError("--body-lidar: needs --trajectory (the body's poses)")
+        return {}
+    if board:
+        raise InputFormatError("--trajectory: board views stand still; drop it with --board")
+    read_pose_file(folder / trajectory)
+    out: dict[str, object] = {"trajectory": trajectory}
+    if body_lidar is not None:
+        try:
+            v = [float(x) for x in body_lidar.split(",")]
+        except ValueError:
+            v = []
+        if len(v) != 6 or not all(map(math.isfinite, v)):
+            raise InputFormatError(f"--body-lidar: expected X,Y,Z,ROLL,PITCH,YAW (metres, "
+                                   f"radians), got {body_lidar!r}")
+        out["T_body_lidar"] = se3.transform_from_xyz_rpy(v).tolist()
+    return out
