@@ -115,6 +115,7 @@ def test_an_indexed_recording_reads_and_calibrates(
     assert rc == 0, printed
     assert "6 frames, paired by the times in the file names" in printed
     assert "kept 6 cam0-lidar pairs within 50 ms" in printed
+    assert "dropped 1 cam0 files: 1 no partner within tolerance" in printed
     assert f"next: camlidar calibrate mi {folder} --init" in printed
     obs = load_dataset(folder).observations
     assert len(obs.frames) == 6 and obs.nominal is None

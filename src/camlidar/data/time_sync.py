@@ -78,6 +78,7 @@ class SyncReport:
             :data:`DROP_UNCLAIMED`).
         tolerance: the tolerance used, seconds.
         names: display names of the two streams.
+        unit: what the streams hold, in :meth:`summary` (``messages`` of a bag, ``files``).
     """
 
     pairs: NDArray[np.int64]
@@ -86,6 +87,7 @@ class SyncReport:
     dropped_b: dict[int, str] = field(default_factory=dict)
     tolerance: float = 0.0
     names: tuple[str, str] = ("camera", "lidar")
+    unit: str = "messages"
 
     @property
     def kept(self) -> int:
@@ -111,7 +113,7 @@ class SyncReport:
             c = self.counts(key)
             if c:
                 parts = ", ".join(f"{n} {reason}" for reason, n in sorted(c.items()))
-                lines.append(f"dropped {sum(c.values())} {name} messages: {parts}")
+                lines.append(f"dropped {sum(c.values())} {name} {self.unit}: {parts}")
         return "\n".join(lines)
 
 

@@ -15,6 +15,7 @@ stamp and, where they differ, its images' stamps.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -79,7 +80,7 @@ class FileIndex:
                  + ("the times in the file names" if self.by_time else "frame number")]
         for r in self.reports:
             if r is not None:
-                lines += r.summary().splitlines()
+                lines += dataclasses.replace(r, unit="files").summary().splitlines()
         return "\n".join(lines)
 
 
