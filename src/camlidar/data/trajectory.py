@@ -92,3 +92,12 @@ class Trajectory:
         P = self.T_world_body
         inv = np.linalg.inv(P[:-1])
         return np.einsum("nij,njk->nik", inv, P[1:])
+
+    def attached(self, T_body_sensor: ArrayLike, sensor: str,
+                 what: str = "T_body_sensor") -> Trajectory:
+        """Poses ``T_world_sensor = T_world_body @ T_body_sensor`` of a sensor rigidly
+        mounted on the body by the (4, 4) ``T_body_sensor``, at the same stamps, named
+        ``sensor``; ``what`` names the mounting in errors (InputFormatError)."""
+        T = se3.validate_transform(T_body_sensor, what)
+        poses = np.einsum("nij,jk->nik", self.T_world_body, T)
+        return Trajectory(self.stamps, poses, self.world, sensor)

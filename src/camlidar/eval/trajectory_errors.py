@@ -19,10 +19,9 @@ F64 = NDArray[np.float64]
 def attached_trajectory(
     trajectory: Trajectory, T_body_sensor: ArrayLike, sensor: str
 ) -> Trajectory:
-    """Trajectory ``T_world_sensor = T_world_body @ T_body_sensor`` of a rigidly attached sensor."""
-    T = se3.validate_transform(T_body_sensor, "T_body_sensor")
-    poses = np.einsum("nij,jk->nik", trajectory.T_world_body, T)
-    return Trajectory(trajectory.stamps, poses, trajectory.world, sensor)
+    """Trajectory ``T_world_sensor = T_world_body @ T_body_sensor`` of a rigidly attached sensor
+    (:meth:`Trajectory.attached`)."""
+    return trajectory.attached(T_body_sensor, sensor)
 
 
 @dataclass(frozen=True)

@@ -417,7 +417,7 @@ def _odometry(path: Path, topic: str, lrf_frame: str | None, rd: _Read) -> Traje
             f"{path}: topic {topic!r}: odometry is of frame {traj.body!r}, the scans of "
             f"{lrf_frame!r}, and /tf_static does not link them"
         )
-    return Trajectory(traj.stamps, traj.T_world_body @ T_body_lrf, traj.world, lrf_frame)
+    return traj.attached(T_body_lrf, lrf_frame)
 
 
 def _motion_lrf(path: Path, options: Mapping[str, Any], rd: _Read) -> MotionLrfObservations:

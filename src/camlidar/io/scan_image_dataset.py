@@ -49,7 +49,6 @@ from camlidar.data.sweep_motion import deskew_sweeps_to_images
 from camlidar.data.time_sync import clock_offset_option
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import InputFormatError
-from camlidar.geometry import se3
 from camlidar.geometry.camera import (
     FisheyeCamera,
     PinholeCamera,
@@ -246,11 +245,8 @@ def _trajectory(fields: Mapping[str, Any], folder: Path, options: Mapping[str, A
     times = fields.get("trajectory_times")
     traj = read_pose_file(folder / name, None if times is None else folder / str(times),
                           world="world", body="body")
-    T_body_lidar = se3.validate_transform(_matrix(fields.get("T_body_lidar", np.eye(4)),
-                                                  "T_body_lidar"),
-                                          f"{where}: T_body_lidar")
     lidar = str(fields.get("lidar_frame", "lidar"))
-    return (Trajectory(traj.stamps, traj.T_world_body @ T_body_lidar, traj.world, lidar),
+    return (traj.attached(fields.get("T_body_lidar", np.eye(4)), lidar, f"{where}: T_body_lidar"),
             f"trajectory {name!r}")
 
 
