@@ -57,6 +57,7 @@ def absolute_point_times(raw: NDArray[Any], stamp: float, mode: PointTime, what:
     as nanoseconds; ``auto`` takes values above 1e6 s (11 days) as absolute, smaller ones as
     offsets from ``stamp``. ``what`` names the field in errors. Raises InputFormatError.
     """
+    mode = point_time_option(mode, what)
     v = raw.astype(np.float64)
     if raw.dtype.kind == "f":
         big = v.size > 0 and float(np.nanmax(np.abs(v))) > 1e12
@@ -65,12 +66,8 @@ def absolute_point_times(raw: NDArray[Any], stamp: float, mode: PointTime, what:
         t = v * 1e-9
     if mode == "auto":
         absolute = t.size > 0 and float(np.nanmax(np.abs(t))) > 1e6
-    elif mode in ("relative", "absolute"):
-        absolute = mode == "absolute"
     else:
-        raise InputFormatError(
-            f"point_time: expected 'auto', 'relative' or 'absolute', got {mode!r}"
-        )
+        absolute = mode == "absolute"
     out = t if absolute else stamp + t
     if not np.all(np.isfinite(out)):
         raise InputFormatError(f"{what} has non-finite times")
