@@ -34,6 +34,7 @@ __all__ = [
     "DatasetFormat",
     "ForeignFormat",
     "LoadedDataset",
+    "bool_option",
     "load_dataset",
     "register_foreign_format",
     "register_format",
@@ -43,6 +44,17 @@ __all__ = [
 DATASET_FILE = "dataset.yaml"
 TRUTH_FILE = "truth.yaml"
 DATASET_SCHEMA = 1
+
+
+def bool_option(options: Mapping[str, Any], key: str) -> bool | None:
+    """Reader option ``key`` as true or false, None when not given; anything else raises
+    InputFormatError (``--data-option deskew=true`` arrives as a bool)."""
+    if key not in options:
+        return None
+    v = options[key]
+    if not isinstance(v, bool):
+        raise InputFormatError(f"option {key}: expected true or false, got {v!r}")
+    return v
 
 # Modules that register formats; importing them is deferred until a dataset is read or written.
 FORMAT_MODULES: tuple[str, ...] = (

@@ -64,7 +64,7 @@ from camlidar.data.time_sync import MAX_CLOCK_OFFSET_S, clock_offset_option
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import PinholeCamera
-from camlidar.io.dataset import ForeignFormat, register_foreign_format
+from camlidar.io.dataset import ForeignFormat, bool_option, register_foreign_format
 from camlidar.io.frame_selection import (
     DEFAULT_MAX_FRAMES,
     frames_note,
@@ -340,8 +340,7 @@ def _check_options(options: Mapping[str, Any]) -> None:
             f"KITTI reader: unknown option(s) {sorted(unknown)} "
             "(options: frames, cameras, max_frames, deskew, clock_offset)"
         )
-    if "deskew" in options and not isinstance(options["deskew"], bool):
-        raise InputFormatError(f"option deskew: expected true or false, got {options['deskew']!r}")
+    bool_option(options, "deskew")
 
 
 def _clock_offset(options: Mapping[str, Any]) -> float:

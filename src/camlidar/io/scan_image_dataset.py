@@ -58,7 +58,7 @@ from camlidar.geometry.camera import (
 from camlidar.io.atomic import write_atomic
 from camlidar.io.camera_file import read_camera_file, read_one_camera
 from camlidar.io.cloud_file import read_cloud
-from camlidar.io.dataset import DatasetFormat, register_format
+from camlidar.io.dataset import DatasetFormat, bool_option, register_format
 from camlidar.io.frame_selection import frames_note, parse_index_list, select_frames
 from camlidar.io.image_file import read_image, write_png
 from camlidar.io.point_fields import field_name_option, point_time_option
@@ -223,9 +223,7 @@ def _trajectory(fields: Mapping[str, Any], folder: Path, options: Mapping[str, A
     """The lidar's poses to deskew with and their report name, or None (no ``trajectory``
     field, or option ``deskew=false``)."""
     where = f"{folder}/dataset.yaml"
-    deskew = options.get("deskew")
-    if deskew is not None and not isinstance(deskew, bool):
-        raise InputFormatError(f"option deskew: expected true or false, got {deskew!r}")
+    deskew = bool_option(options, "deskew")
     name = fields.get("trajectory")
     if name is None:
         if deskew:
