@@ -227,3 +227,8 @@ def test_the_readme_board_example_reads_as_written(tmp_path: Path) -> None:
     assert np.array_equal(view.image.pixels, grey)
     assert (obs.board.cols, obs.board.rows, obs.board.square) == (7, 5, 0.1)
     assert np.array_equal(obs.camera.K, np.array(doc["camera"]["K"]))
+    # a stamp that is not a number is refused by name, as a scan-image frame's is
+    doc["views"][0]["stamp"] = "noon"
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputFormatError, match=r"view 0: stamp 'noon' is not a number"):
+        load_dataset(ds)

@@ -27,7 +27,7 @@ from camlidar.io.camera_file import read_one_camera
 from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, register_format
 from camlidar.io.image_file import read_image, write_png
-from camlidar.io.scan_image_dataset import write_pcd_binary
+from camlidar.io.scan_image_dataset import entry_stamp, write_pcd_binary
 
 __all__: list[str] = []
 
@@ -79,10 +79,10 @@ def _read(
     if not isinstance(fields["views"], list):
         raise InputFormatError(f"{where}: field 'views' must be a list")
     views = []
-    for v in fields["views"]:
+    for i, v in enumerate(fields["views"]):
         if not isinstance(v, Mapping) or "cloud" not in v or "image" not in v:
             raise InputFormatError(f"{where}: each view needs cloud and image")
-        stamp = float(v.get("stamp", 0.0))
+        stamp = entry_stamp(v, f"{where}: view {v.get('label', i)!r}")
         cloud = read_cloud(folder / str(v["cloud"]), frame=lidar_frame, stamp=stamp)
         img = Image(read_image(folder / str(v["image"])), stamp=stamp, frame=cam.frame)
         views.append(BoardScanView(img, cloud, str(v.get("label", ""))))

@@ -64,7 +64,7 @@ from camlidar.io.image_file import read_image, write_png
 from camlidar.io.point_fields import field_name_option, point_time_option
 from camlidar.io.pose_file import read_pose_file
 
-__all__ = ["write_pcd_binary"]
+__all__ = ["entry_stamp", "write_pcd_binary"]
 
 
 def write_pcd_binary(path: str | Path, cloud: PointCloud) -> Path:
@@ -197,12 +197,18 @@ def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
     return out
 
 
-def _stamps(f: Mapping[str, Any], n_cams: int, where: str) -> tuple[float, list[float]]:
-    """A frame's cloud stamp and its images' (one per camera; default the cloud's)."""
+def entry_stamp(f: Mapping[str, Any], where: str) -> float:
+    """A dataset entry's ``stamp`` in seconds (0 when left out); ``where`` names the entry
+    in the InputFormatError a non-number raises (scan-image frames, board-scan views)."""
     try:
-        stamp = float(f.get("stamp", 0.0))
+        return float(f.get("stamp", 0.0))
     except (TypeError, ValueError):
         raise InputFormatError(f"{where}: stamp {f['stamp']!r} is not a number") from None
+
+
+def _stamps(f: Mapping[str, Any], n_cams: int, where: str) -> tuple[float, list[float]]:
+    """A frame's cloud stamp and its images' (one per camera; default the cloud's)."""
+    stamp = entry_stamp(f, where)
     raw = f.get("image_stamps")
     if raw is None:
         return stamp, [stamp] * n_cams
