@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from own_files_support import ros_camera_info
 
 from camlidar.cli.main import main
 from camlidar.data.sensors import PointCloud
@@ -238,13 +239,7 @@ def test_camlidar_index_writes_the_trajectory_fields(
     (named / "lidar").mkdir(parents=True)
     (named / "cam0").mkdir()
     (named / "base.tum").write_bytes((drive / "base.tum").read_bytes())
-    (named / "ost.yaml").write_text(yaml.safe_dump({
-        "image_width": turning.observations.cameras[0].width,
-        "image_height": turning.observations.cameras[0].height,
-        "camera_matrix": {"rows": 3, "cols": 3,
-                          "data": np.asarray(turning.observations.cameras[0].K).ravel().tolist()},
-        "distortion_model": "plumb_bob",
-        "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5}}))
+    (named / "ost.yaml").write_text(ros_camera_info(turning.observations.cameras[0]))
     for f in hand["frames"]:
         (named / "lidar" / f"{round(f['stamp'] * 1e9)}.pcd").write_bytes(
             (drive / f["cloud"]).read_bytes())

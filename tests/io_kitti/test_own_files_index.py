@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from own_files_support import ros_camera_info
 
 from camlidar.cli.main import main
 from camlidar.data.extrinsic import Extrinsic
@@ -51,16 +52,6 @@ def test_stamps_from_file_names(name: str, value: float, is_time: bool) -> None:
 def test_names_without_a_usable_number_are_refused(name: str, match: str) -> None:
     with pytest.raises(InputFormatError, match=match):
         stamp_from_name(name)
-
-
-def _ros_yaml(cam: Any) -> str:
-    K = np.asarray(cam.K)
-    dist = [float(v) for v in np.r_[np.asarray(cam.dist, dtype=float), np.zeros(5)][:5]]
-    return yaml.safe_dump({
-        "image_width": cam.width, "image_height": cam.height, "camera_name": "sim",
-        "camera_matrix": {"rows": 3, "cols": 3, "data": K.reshape(-1).tolist()},
-        "distortion_model": "plumb_bob",
-        "distortion_coefficients": {"rows": 1, "cols": 5, "data": dist}})
 
 
 def _camchain(cams: Any, T_cam_rig: Any) -> str:
@@ -108,7 +99,7 @@ def test_an_indexed_recording_reads_and_calibrates(
         tmp_path: Path, garage: SimulatedDataset, capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "run"
     _recording(folder, garage)
-    (folder / "ost.yaml").write_text(_ros_yaml(garage.observations.cameras[0]))
+    (folder / "ost.yaml").write_text(ros_camera_info(garage.observations.cameras[0]))
     rc = main(["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
                "--camera", "ost.yaml"])
     printed = capsys.readouterr().out
@@ -167,7 +158,7 @@ def test_index_mistakes_are_refused_and_nothing_is_written(
         tmp_path: Path, garage: SimulatedDataset, capsys: pytest.CaptureFixture[str]) -> None:
     folder = tmp_path / "run"
     _recording(folder, garage)
-    (folder / "ost.yaml").write_text(_ros_yaml(garage.observations.cameras[0]))
+    (folder / "ost.yaml").write_text(ros_camera_info(garage.observations.cameras[0]))
     cases = [
         (["--clouds", "velodyne/*.pcd", "--images", "cam0/*.png", "--camera", "ost.yaml"],
          "clouds: no file matches 'velodyne/*.pcd'"),
@@ -202,7 +193,7 @@ def test_board_views_for_checkerboard_3d(
     for n, v in enumerate(obs.views):
         write_pcd_binary(folder / f"lidar/{n:06d}.pcd", v.cloud)
         write_png(folder / f"cam/{n:06d}.png", v.image.pixels)
-    (folder / "ost.yaml").write_text(_ros_yaml(obs.camera))
+    (folder / "ost.yaml").write_text(ros_camera_info(obs.camera))
     args = ["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam/*.png",
             "--camera", "ost.yaml"]
     b = obs.board

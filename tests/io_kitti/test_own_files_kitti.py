@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from own_files_support import ros_camera_info
 
 from camlidar.cli.main import main
 from camlidar.data.extrinsic import Extrinsic
@@ -48,12 +49,7 @@ def test_kitti_as_own_files_calibrates_as_the_kitti_reader_does(
                     own / "lidar" / f"{round(t_velo[k] * 1e9)}.bin")
         shutil.copy(raw / "image_02" / "data" / f"{k:010d}.png",
                     own / "cam" / f"{t_cam[k]:.6f}.png")
-    cam = obs.cameras[0]
-    (own / "ost.yaml").write_text(yaml.safe_dump({
-        "image_width": cam.width, "image_height": cam.height,
-        "camera_matrix": {"rows": 3, "cols": 3, "data": np.asarray(cam.K).reshape(-1).tolist()},
-        "distortion_model": "plumb_bob",
-        "distortion_coefficients": {"rows": 1, "cols": 5, "data": [0.0] * 5}}))
+    (own / "ost.yaml").write_text(ros_camera_info(obs.cameras[0]))
     # one start for both: the KITTI reference moved 6 cm / 3 deg
     assert obs.nominal is not None
     T0 = se3.se3_exp(np.r_[0.04, -0.03, 0.03, np.radians([2.0, -1.5, 1.5])]) @ obs.nominal
