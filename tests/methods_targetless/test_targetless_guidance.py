@@ -14,12 +14,12 @@ from camlidar.data.result import CalibrationResult
 from camlidar.geometry import se3
 from camlidar.io.kitti import read_kitti_raw
 from camlidar.methods.registry import get_method, resolve_config
-from camlidar.methods.targetless import _guidance
+from camlidar.methods.targetless_guidance import guidance_lines
 from camlidar.sim.spinning_lidar import simulate_spinning_lidar
 
 
 def _jk(offsets: list[list[float]]) -> dict[str, object]:
-    """Jackknife diagnostics as ``_frame_jackknife`` writes them, from (rho mm, phi deg)."""
+    """Jackknife diagnostics as ``jackknife_frames`` writes them, from (rho mm, phi deg)."""
     X = np.array(offsets, dtype=float)
     d = X - X.mean(axis=0)
     cov = (len(X) - 1) / len(X) * (d.T @ d)
@@ -29,40 +29,40 @@ def _jk(offsets: list[list[float]]) -> dict[str, object]:
 
 
 def test_guidance_lines() -> None:
-    assert _guidance(None, 10, 0) == []
-    few = _guidance(None, 3, 0)
+    assert guidance_lines(None, 10, 0) == []
+    few = guidance_lines(None, 3, 0)
     assert len(few) == 1 and few[0].startswith("only 3 frame(s)")
     assert "frame_jackknife=true (3 more runs)" in few[0]
-    assert "frame_jackknife" not in _guidance(None, 1, 0)[0]  # nothing to leave out
+    assert "frame_jackknife" not in guidance_lines(None, 1, 0)[0]  # nothing to leave out
     # 5-6 frames: the milder line, also naming the check; 7 and more: none
     for n in (5, 6):
-        (line,) = _guidance(None, n, 0)
+        (line,) = guidance_lines(None, n, 0)
         assert line.startswith(f"{n} frames: with fewer than 7")
         assert f"frame_jackknife=true ({n} more runs)" in line
-    assert _guidance(None, 7, 0) == []
+    assert guidance_lines(None, 7, 0) == []
     # frames that agree (10-frame KITTI-like spread): no line, also with few frames
     agree = _jk([[10, -20, 5, 0.1, -0.05, 0.02], [-15, 10, 0, -0.1, 0.05, 0.0],
                  [5, 10, -5, 0.0, 0.0, -0.02]])
-    assert _guidance(agree, 3, 0) == []
+    assert guidance_lines(agree, 3, 0) == []
     # frames that disagree: the largest leave-one-out offset is named (2.0 deg / 30 cm here)
     apart = _jk([[300, 0, 0, 2.0, 0, 0], [-100, 0, 0, -0.5, 0, 0], [-50, 0, 0, -0.5, 0, 0]])
-    lines = _guidance(apart, 3, 0)
+    lines = guidance_lines(apart, 3, 0)
     assert len(lines) == 1 and lines[0].startswith("the frames disagree")
     assert "up to 2 deg / 30 cm" in lines[0]
     # translation alone is enough (rotation spread 0.03 deg, translation 16 cm)
     slid = _jk([[200, 0, 0, 0.02, 0, 0], [-100, 0, 0, -0.02, 0, 0], [-100, 0, 0, 0.0, 0, 0]])
-    assert _guidance(slid, 3, 0)[0].startswith("the frames disagree")
-    both = _guidance(None, 2, 2)
+    assert guidance_lines(slid, 3, 0)[0].startswith("the frames disagree")
+    both = guidance_lines(None, 2, 2)
     assert len(both) == 2 and "ring indices" in both[1]
     # a covariance of the model alone, on enough frames: it says what it leaves out
-    (model,) = _guidance(None, 10, 0, model_covariance=True)
+    (model,) = guidance_lines(None, 10, 0, model_covariance=True)
     assert model.startswith("the reported sigma is the model's")
     assert "frame_jackknife=true (10 more runs)" in model
-    assert _guidance(None, 7, 0, model_covariance=True) == [model.replace("10 more", "7 more")]
+    assert guidance_lines(None, 7, 0, model_covariance=True) == [model.replace("10 more", "7 more")]
     # with a jackknife the covariance holds the frames' spread; with few frames the few-frame
     # line already says that the covariance cannot show it
-    assert _guidance(agree, 10, 0, model_covariance=True) == []
-    assert _guidance(None, 5, 0, model_covariance=True)[0].startswith("5 frames:")
+    assert guidance_lines(agree, 10, 0, model_covariance=True) == []
+    assert guidance_lines(None, 5, 0, model_covariance=True)[0].startswith("5 frames:")
 
 
 def test_few_simulated_frames_get_the_advice_and_ten_do_not() -> None:

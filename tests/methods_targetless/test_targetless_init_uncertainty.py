@@ -90,11 +90,11 @@ def test_options_are_checked(garage) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_spread_turns_the_guess_by_the_stated_angle_about_each_axis() -> None:
-    from camlidar.methods.targetless import _global_spread
+    from camlidar.methods.targetless_starts import global_spread
     from camlidar.optim.pose_search import PoseChart
 
-    assert _global_spread(None) == []
-    S = _global_spread((0.2, np.radians(10.0)))
+    assert global_spread(None) == []
+    S = global_spread((0.2, np.radians(10.0)))
     assert len(S) == 6
     T0 = se3.se3_exp(np.r_[0.1, 0.2, -0.3, 0.1, -0.2, 0.3])
     chart = PoseChart(T0)
@@ -110,10 +110,10 @@ def test_spread_turns_the_guess_by_the_stated_angle_about_each_axis() -> None:
 
 
 def test_rotation_grid_starts_take_the_best_separate_hills() -> None:
-    from camlidar.methods.targetless import _rotation_grid, _spread_starts
+    from camlidar.methods.targetless_starts import grid_starts, rotation_grid
 
-    assert _rotation_grid(None).shape == (0, 6)
-    grid = _rotation_grid((0.2, np.radians(9.0)))
+    assert rotation_grid(None).shape == (0, 6)
+    grid = rotation_grid((0.2, np.radians(9.0)))
     # 7 angles per axis over -9..9 deg (0.1 deg units), the guess itself left out.
     assert grid.shape == (7**3 - 1, 6)
     assert np.all(grid[:, :3] == 0.0) and np.isclose(np.abs(grid[:, 3:]).max(), 90.0)
@@ -125,10 +125,10 @@ def test_rotation_grid_starts_take_the_best_separate_hills() -> None:
     scores = np.maximum(-np.linalg.norm(grid - peak_a, axis=1),
                         -np.linalg.norm(grid - peak_b, axis=1) - 5.0)
     scores[np.all(grid == np.r_[0, 0, 0, 90.0, 90.0, 90.0], axis=1)] = -np.inf
-    starts = _spread_starts(grid, scores, count=2)
+    starts = grid_starts(grid, scores, count=2)
     assert len(starts) == 2
     assert np.allclose(starts[0], peak_a) and np.allclose(starts[1], peak_b)
-    more = _spread_starts(grid, scores, count=400)
+    more = grid_starts(grid, scores, count=400)
     taken = np.array(more)
     gaps = np.abs(taken[:, None, 3:] - taken[None, :, 3:]).max(axis=2) + np.eye(len(more)) * 1e9
     assert gaps.min() > step  # no two starts are grid neighbours
@@ -231,9 +231,9 @@ def test_a_raced_start_that_is_kept_follows_its_path(garage, monkeypatch) -> Non
     cfg = resolve_config(m, {"covariance": False, "init_uncertainty": [20.0, 10.0],
                              "coarse_statistic": "own", "blur_levels_px": [1.0, 0.0]})
     init = _rough_guess(garage.truth.primary.T)
-    monkeypatch.setattr(tl, "_SPREAD_KEEP", 9)
+    monkeypatch.setattr(tl, "SPREAD_KEEP", 9)
     raced = m.calibrate(garage.observations, cfg, init)
-    monkeypatch.setattr(tl, "_RACE_STEP", 1e9)
+    monkeypatch.setattr(tl, "RACE_STEP", 1e9)
     straight = m.calibrate(garage.observations, cfg, init)
     assert raced.diagnostics["spread_starts_dropped"] == 0
     assert np.array_equal(raced.primary.T, straight.primary.T)

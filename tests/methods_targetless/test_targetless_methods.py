@@ -59,18 +59,19 @@ def test_multi_start_changes_nothing_when_the_own_candidate_wins(garage) -> None
     assert np.array_equal(own.primary.T, both.primary.T)
 
 
-def test_coarse_statistic_option_lists_the_global_stages() -> None:
-    from camlidar.methods.targetless import _global_stages, default_config
+def test_coarse_statistic_option_lists_theglobal_stages() -> None:
+    from camlidar.methods.targetless_options import default_config
+    from camlidar.methods.targetless_starts import global_stages
 
     cfg = default_config("mi")
-    stages = _global_stages("mi", {**cfg, "coarse_statistic": "own, edge,mi"})
+    stages = global_stages("mi", {**cfg, "coarse_statistic": "own, edge,mi"})
     assert [s for s, _ in stages] == ["mi", "edge"]
     assert stages[0][1]["coarse_statistic"] == "own, edge,mi"  # this run's own options
     assert stages[1][1]["blur_levels_px"] == default_config("edge")["blur_levels_px"]
-    assert [s for s, _ in _global_stages("nid", {**cfg, "coarse_statistic": ""})] == ["nid"]
-    assert [s for s, _ in _global_stages("nid", {**cfg, "coarse_statistic": "edge"})] == ["edge"]
+    assert [s for s, _ in global_stages("nid", {**cfg, "coarse_statistic": ""})] == ["nid"]
+    assert [s for s, _ in global_stages("nid", {**cfg, "coarse_statistic": "edge"})] == ["edge"]
     with pytest.raises(InputFormatError, match="coarse_statistic"):
-        _global_stages("mi", {**cfg, "coarse_statistic": "own,sift"})
+        global_stages("mi", {**cfg, "coarse_statistic": "own,sift"})
 
 
 def test_polish_leaves_a_candidate_of_another_basin_alone() -> None:

@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import partial
 from typing import Any
 
@@ -73,10 +73,9 @@ from camlidar.costs.scan_image_cost import (
 )
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
-from camlidar.data.rolling_shutter import MAX_READOUT_S, readout_option
+from camlidar.data.rolling_shutter import readout_option
 from camlidar.data.scan_image import MOTION_SOURCES, ScanImageObservations
 from camlidar.errors import (
-    CalibrationError,
     DegenerateConfigurationError,
     InputFormatError,
     InsufficientDataError,
@@ -88,6 +87,20 @@ from camlidar.methods.targetless_clock import (
     clock_offset_covariance,
     fit_clock_offset,
 )
+from camlidar.methods.targetless_guidance import FEW_FRAMES, guidance_lines, jackknife_frames
+from camlidar.methods.targetless_options import (
+    DEFAULTS,
+    EDGE_DEFAULTS,
+    HISTOGRAM_DEFAULTS,
+    PEAK_FIT_HALF_WIDTH,
+    QUICK,
+    RANGES,
+    auto_option,
+    bool_option,
+    default_config,
+    estimate_option,
+    init_uncertainty_option,
+)
 from camlidar.methods.targetless_profile import ProfileFit
 from camlidar.methods.targetless_readout import (
     check_moving,
@@ -95,6 +108,16 @@ from camlidar.methods.targetless_readout import (
     fit_readout_and_offset,
     readout_bound_option,
     readout_covariance,
+)
+from camlidar.methods.targetless_starts import (
+    RACE_STEP,
+    ROUGH_GUESS_BOX,
+    SPREAD_KEEP,
+    box_bounds,
+    global_spread,
+    global_stages,
+    grid_starts,
+    rotation_grid,
 )
 from camlidar.optim.barzilai_borwein import AscentResult, barzilai_borwein_ascent
 from camlidar.optim.compass_search import compass_search, information_directions
@@ -107,7 +130,6 @@ from camlidar.optim.crlb import (
 from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
 from camlidar.optim.ridge_scan import (
-    HALF_WIDTH,
     QuadraticFit,
     RidgeScan,
     quadratic_peak,
@@ -128,138 +150,6 @@ __all__ = [
 
 F64 = NDArray[np.float64]
 
-# The peak fit's box along the flat axes by default, chart units (docs/targetless.md "The fitted
-# peak"): the ridge scan's reach
-_PEAK_FIT_HALF_WIDTH = HALF_WIDTH
-
-DEFAULTS: dict[str, Any] = {
-    "bins": 64,
-    "contrast_px": 6.0,
-    # the reflectivity's local contrast on the scan grid, at the image's contrast_px scale
-    "reflectivity_contrast": True,
-    "smoothing": True,
-    "soft_binning": True,
-    "visibility": False,
-    "vertical_edges": True,
-    "global_search": True,
-    "coarse_statistic": "",
-    "global_step_cm": 8.0,
-    "blur_levels_px": [4.0, 2.0, 1.0],
-    "optimizer": "bb",
-    "max_iterations": 60,
-    # smallest compass step (1 = 1 cm / 0.1 deg) of a final search after the ascent; 0 = off
-    "final_step": 0.02,
-    "restarts": 0,
-    "coarse_restarts": 1,
-    # how rough the initial guess is, [cm, deg] per axis (a tape-measure guess: [20, 10]);
-    # [] = not stated. Sizes the global stage: more starts (_global_spread, _rotation_grid)
-    # and wider bounds
-    "init_uncertainty": [],
-    # when init_uncertainty is not stated: after the plain search, one batched pass scores
-    # the rotation grid of a tape-measure box (_ROUGH_GUESS_BOX) against its result; if a
-    # grid rotation scores higher, that box's extra starts are searched too
-    "rough_guess_check": False,
-    # a histogram candidate needs at least this fraction of the initial guess's votes
-    # (points projected into the images); 0 = only the statistic's own floor of 10 votes
-    "min_overlap": 0.25,
-    "seed": 0,
-    "fov_margin_deg": 15.0,
-    "max_offset_m": 0.5,
-    "max_offset_deg": 15.0,
-    "covariance": True,
-    "covariance_block_px": 64.0,
-    "frames": "",
-    # re-run the whole method without each frame in turn (n more runs): the spread of those
-    # estimates is the scene-level uncertainty the CRLB cannot see (diagnostics and covariance)
-    "frame_jackknife": False,
-    # the cameras' rolling-shutter readout time, s (0: global shutter): row v of an H-row
-    # image exposed v * readout / H after the image's time; needs the lidar's velocity
-    "rolling_shutter_s": 0.0,
-}
-# The reflectivity-contrast statistics have a sharp optimum and no useful coarse level (blur
-# brings the region bias back, see ``local_contrast``): one light blur, then none, with
-# large compass steps for the basin. The edge score keeps its blur pyramid.
-# On real streets their own global stage ends at secondary maxima about 1 deg / 15 cm off
-# (KITTI drive 0005): the edge stage, whose basin is wide there, also starts their search,
-# and the candidate they score best wins (in simulation, where the edge score is unreliable,
-# their own candidate does).
-HISTOGRAM_DEFAULTS: dict[str, Any] = {
-    **DEFAULTS,
-    "blur_levels_px": [1.0, 0.0],
-    "global_step_cm": 16.0,
-    "coarse_statistic": "own,edge",
-    "rough_guess_check": True,
-    # after the final search along the axes, the same search along the principal axes of
-    # the statistic's Fisher information there (rounds until it stops moving): it climbs
-    # the ridge of the coupled translation / pitch direction that axis steps stop on
-    "information_polish": True,
-    # with information_polish: then scan the ridge along the flattest axes of a quadratic
-    # fitted to the statistic around the end (optim.ridge_scan), where the bumps stop the
-    # steps above. true / false, or None (or "auto"), the default: on for clouds without
-    # laser lines (the angular contrast grid), off otherwise (docs/targetless.md). On KITTI drive
-    # 0005 in firing order it was no closer to the reference for 31 % more CPU time (in
-    # simulation, 10 scans at 414 x 125, rho_y's std 2.06 -> 1.64 CRLB); on the same frames
-    # shuffled it took the trials within 0.2 deg / 3 cm from 4-9 to 8-10 of 10
-    "ridge_scan": None,
-    # the estimate is the top of a quadratic fitted to the statistic about the final
-    # search's end, along its two flattest axes (optim.quadratic_peak): on the flat ridge
-    # the search ends on one of the statistic's bumps, and the best bump is a noisier
-    # estimate than the top of the peak they sit on (docs/targetless.md, "The fitted peak"). true /
-    # false, or None (or "auto"), the default: off where the laser lines lie more than
-    # _SPARSE_LINES_PX apart in the images, on otherwise
-    "peak_fit": None,
-    # the peak fit's box along the flat axes, chart units (1 cm / 0.1 deg); a narrower one
-    # is fitted first and the default box only where it leaves a flat direction's top
-    # unresolved (docs/targetless.md, "A narrower box with a fallback")
-    "peak_fit_half_width": _PEAK_FIT_HALF_WIDTH,
-    # with a narrower peak_fit_half_width and this above 0: the default box is fitted too,
-    # and the narrower box's top taken only within this many chart units of its top
-    # (docs/targetless.md, "A narrower box with a fallback"); 0: not compared
-    "peak_fit_agree_units": 0.0,
-    # with the default blur_levels_px: when the laser lines lie more than _SPARSE_LINES_PX
-    # apart in the images (a 16-line head on a large image), blur levels of a half and a
-    # quarter of their spacing first (docs/targetless.md, "A 16-line head")
-    "sparse_lines_blur": True,
-    # a camera-lidar clock offset within +-clock_offset_bound_s, estimated with the pose
-    # (needs the lidar's velocity at each image and frames at different speeds or turns)
-    "estimate_clock_offset": False,
-    "clock_offset_bound_s": 0.05,
-    # the rolling shutter's readout within 0..rolling_shutter_bound_s, estimated with the
-    # pose (needs the lidar's velocity at each image; instead of rolling_shutter_s)
-    "estimate_rolling_shutter": False,
-    "rolling_shutter_bound_s": 0.1,
-}
-EDGE_DEFAULTS: dict[str, Any] = {**DEFAULTS, "restarts": 2}
-# The numeric options' ranges (registry.Method.ranges; the same bounds calibrate_scan_image
-# checks for callers that pass a config of their own).
-RANGES: dict[str, str] = {
-    "bins": "[2, 256]",
-    # the local contrast's scale, px (6 by default; a Gaussian of 10^7 px exhausts memory)
-    "contrast_px": "[0, 200]",
-    "global_step_cm": "(0, 100]",
-    "max_iterations": "[1, 10000]",
-    "final_step": "[0, 0.5]",
-    "restarts": "[0, 50]",
-    "coarse_restarts": "[0, 50]",
-    "min_overlap": "[0, 1)",
-    "seed": "[0, inf)",
-    "fov_margin_deg": "[0, 45]",
-    "max_offset_m": "(0, inf)",
-    "max_offset_deg": "(0, 180]",
-    "covariance_block_px": "[1, inf)",
-    "rolling_shutter_s": f"[0, {MAX_READOUT_S}]",
-    "clock_offset_bound_s": "(0, 1]",
-    "rolling_shutter_bound_s": f"(0, {MAX_READOUT_S}]",
-    # below half a unit the box holds little more than the bumps
-    "peak_fit_half_width": f"[0.5, {_PEAK_FIT_HALF_WIDTH}]",
-    "peak_fit_agree_units": f"[0, {_PEAK_FIT_HALF_WIDTH}]",
-}
-QUICK = {"restarts": 0, "blur_levels_px": [2.0]}
-
-
-def default_config(statistic: str) -> dict[str, Any]:
-    """The registered defaults of method ``statistic`` (``mi``, ``chi2``, ``nid``, ``edge``)."""
-    return dict(EDGE_DEFAULTS if statistic == "edge" else HISTOGRAM_DEFAULTS)
 
 
 def reflectivity_contrast_observations(
@@ -410,142 +300,6 @@ def _covariance(cost: HistogramCost, T: F64, block_px: float) -> tuple[F64, F64,
     return tau * crlb, crlb, tau
 
 
-def _frame_jackknife(
-    obs: ScanImageObservations,
-    statistic: str,
-    config: Mapping[str, Any],
-    initial: CalibrationResult | None,
-    method: str,
-    T: F64,
-    cache: PrepCache,
-) -> tuple[F64, dict[str, Any]]:
-    """Frame jackknife of the estimate ``T`` (T_rig_lidar): covariance (6, 6) and diagnostics.
-
-    ``cache`` holds the full run's preparation of the frames, which every subset reuses.
-
-    The frames are the data's independent units (the scene changes between them), while the
-    CRLB treats pixels as independent and sees only the curvature of the peak it sits on. The
-    whole method (global stage included, from the same start) runs again on each of the n
-    leave-one-frame-out subsets; with x_i = log(T_i T^-1) in the left-perturbation
-    coordinates of ``T``, the jackknife covariance is (n-1)/n sum (x_i - mean)(x_i - mean)^T.
-    Measured with ``mi`` on KITTI: with 2-3 frames (wrong by 1.7-13 deg) the subsets end up to
-    12 deg from the estimate, a jackknife of 1.4-6.3 deg; with 10 frames of drive 0005 (right
-    within 0.12 deg / 2.6 cm) within 0.13 deg / 3.5 cm, a jackknife of 0.17-0.23 deg.
-    """
-    n = len(obs.frames)  # >= 2: checked by calibrate_scan_image before any work
-    t0 = time.perf_counter()
-    sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
-    # every subset's frames are the data's: their preparation, done by the full run, is
-    # done once
-    T_inv = se3.inverse(T)
-    xs = []
-    offsets = []  # each subset's clock offset, ms (estimate_clock_offset)
-    readouts = []  # each subset's readout, ms (estimate_rolling_shutter)
-    for i in range(n):
-        keep = [j for j in range(n) if j != i]
-        try:
-            sub = calibrate_scan_image(obs.subset(frames=keep), statistic, sub_cfg, initial,
-                                       method, prep_cache=cache)
-        except CalibrationError as exc:
-            # Same type, but say that it is the jackknife's subset that failed.
-            raise type(exc)(f"option frame_jackknife: without frame {i}: {exc}") from exc
-        xs.append(se3.se3_log(sub.primary.T @ T_inv))
-        if "clock_offset_ms" in sub.diagnostics:
-            offsets.append(float(sub.diagnostics["clock_offset_ms"]))
-        if sub.diagnostics.get("rolling_shutter_estimated"):
-            readouts.append(1000.0 * float(sub.diagnostics["rolling_shutter_s"]))
-    X = np.array(xs)
-    d = X - X.mean(axis=0)
-    cov = (n - 1) / n * (d.T @ d)
-    sig = np.sqrt(np.diag(cov))
-    diag: dict[str, Any] = {
-        "frames": n,
-        "sigma_mm": [round(float(v) * 1000, 3) for v in sig[:3]],
-        "sigma_deg": [round(float(np.degrees(v)), 4) for v in sig[3:]],
-        # root of the trace of the rotation / translation block: one number each
-        "rotation_deg": round(float(np.degrees(np.sqrt(np.trace(cov[3:, 3:])))), 4),
-        "translation_mm": round(float(np.sqrt(np.trace(cov[:3, :3])) * 1000), 3),
-        # each leave-one-out estimate's offset from T: (rho mm, phi deg)
-        "offsets_mm_deg": [
-            [round(float(v) * 1000, 3) for v in x[:3]]
-            + [round(float(np.degrees(v)), 4) for v in x[3:]]
-            for x in X
-        ],
-        "seconds": round(time.perf_counter() - t0, 3),
-    }
-    for values, sigma_key, list_key in (
-            (offsets, "clock_offset_sigma_ms", "clock_offsets_ms"),
-            (readouts, "rolling_shutter_sigma_ms", "rolling_shutter_readouts_ms")):
-        if len(values) == n:
-            o = np.array(values)
-            diag[sigma_key] = round(float(np.sqrt((n - 1) / n * np.sum((o - o.mean()) ** 2))), 3)
-            diag[list_key] = [round(v, 3) for v in values]
-    return cov, diag
-
-
-# A frame jackknife above this (rotation deg, translation mm; root of the block's trace)
-# means the frames disagree. Measured with mi on KITTI (docs/targetless.md): wrong results on 2-3
-# frames 1.4-6.3 deg / 7-28 cm; right ones on 10 frames of drive 0005 0.17-0.23 deg / 2.9-6.5 cm.
-_JACKKNIFE_DISAGREES = (0.5, 100.0)
-# Data of at most this many frames get a warning unless a jackknife found them agreeing
-# (KITTI, docs/targetless.md: 0 of 10 trials within 0.5 deg / 5 cm on 2-3 frames, 10 of 10 on 10).
-_FEW_FRAMES = 4
-# Below this many frames a milder advice line (KITTI drive 0005, docs/targetless.md: frames spread
-# over its 14 s, 5 of them 7-8 of 10 trials within 0.5 deg / 5 cm, 7 of them 9-10, 10 of them 9-10).
-_ENOUGH_FRAMES = 7
-
-
-def _guidance(jk: Mapping[str, Any] | None, n_frames: int,
-              frames_without_lines: int, model_covariance: bool = False) -> list[str]:
-    """Advice lines for the result (``camlidar calibrate`` prints them): frames that disagree
-    (``jk``, the frame jackknife's diagnostics, or None), too few frames to trust without a
-    jackknife, a covariance that is the model's alone (``model_covariance``: one was
-    reported and no jackknife ran), clouds without laser lines."""
-    out: list[str] = []
-    if jk is not None and (jk["rotation_deg"] > _JACKKNIFE_DISAGREES[0]
-                           or jk["translation_mm"] > _JACKKNIFE_DISAGREES[1]):
-        offs = np.asarray(jk["offsets_mm_deg"], dtype=float)
-        rot = float(np.max(np.linalg.norm(offs[:, 3:], axis=1)))
-        tra = float(np.max(np.linalg.norm(offs[:, :3], axis=1))) / 10.0
-        out.append(
-            f"the frames disagree: leaving one out moves the result by up to {rot:.2g} deg / "
-            f"{tra:.2g} cm, a frame jackknife of {jk['rotation_deg']:.2g} deg / "
-            f"{jk['translation_mm'] / 10:.2g} cm (in the covariance): this result is likely a "
-            "wrong peak; calibrate on more frames (10 or more, varied scenes)")
-    elif jk is None and n_frames <= _FEW_FRAMES:
-        check = (f", or check it with frame_jackknife=true ({n_frames} more runs)"
-                 if n_frames >= 2 else "")
-        out.append(
-            f"only {n_frames} frame(s): with so few the statistics often prefer a wrong pose "
-            "that the reported covariance cannot show; calibrate on 10 or more frames of "
-            f"varied scenes{check}")
-    elif jk is None and n_frames < _ENOUGH_FRAMES:
-        out.append(
-            f"{n_frames} frames: with fewer than {_ENOUGH_FRAMES} the result is more often off "
-            "by more than the reported covariance; calibrate on 10 or more frames spread over "
-            f"the recording, or check it with frame_jackknife=true ({n_frames} more runs)")
-    elif jk is None and model_covariance:
-        # Measured with mi on KITTI drive 0005, 10 frames (docs/targetless.md, frame_jackknife
-        # table): errors 1.1-2.6 cm / 0.05-0.12 deg from the reference against a reported sigma of
-        # 1.6-2.4 mm / 0.013-0.016 deg (NEES 82-223); the jackknife brought it to 14-23. In
-        # simulation the model's sigma holds (NEES about 3 at KITTI's image size).
-        out.append(
-            "the reported sigma is the model's (pixel noise at this peak) and does not include "
-            "how the scene itself moves the peak: on KITTI drive 0005 (10 frames) the results "
-            "were 1-3 cm / 0.05-0.12 deg from the reference with a sigma of about 2 mm / "
-            f"0.015 deg; frame_jackknife=true ({n_frames} more runs) adds the frames' spread "
-            "to the covariance")
-    if frames_without_lines:
-        # Measured on shuffled KITTI sweeps (docs/targetless.md): 8-10 / 10 within 0.5 deg / 5 cm,
-        # fewer within 0.2 deg / 3 cm than the same sweeps in firing order.
-        out.append(
-            "the clouds have no laser lines to follow (no ring indices, not stored in firing "
-            "order), so the contrast and the depth edges use angular neighbourhoods: if the "
-            "recording has ring indices or the sweep order, keep them for a more precise result"
-        )
-    return out
-
-
 # Laser lines more than this many pixels apart in the images get coarser blur levels first,
 # these fractions of the spacing (simulated streets: a 16-line head 8 px apart at 414 x 125
 # kept every trial with the default levels; 25 px apart at 1242 x 375 it lost 3 of 40, 1 of
@@ -575,7 +329,6 @@ def _line_spacing_px(grids: list[ContrastGrid], cameras: tuple[Any, ...]) -> flo
     return float(np.median(spacing)) * fy
 
 
-_STATISTICS = ("mi", "chi2", "nid", "edge")
 # Rounds of the final search along the Fisher information's axes (each takes the axes again
 # where the last one ended). On two simulated streets 10 rounds ended where 3 did.
 _INFORMATION_ROUNDS = 3
@@ -587,136 +340,6 @@ _RIDGE_STREAM = 1
 # streets, docs/targetless.md "The fitted peak")
 _PEAK_FIT_STREAM = 2
 _PEAK_FIT_SAMPLES = 240
-
-
-def _init_uncertainty(config: Mapping[str, Any]) -> tuple[float, float] | None:
-    """Option ``init_uncertainty`` as (metres, radians) per axis, or None when not stated."""
-    raw = config.get("init_uncertainty", [])
-    if raw is None or (isinstance(raw, (list, tuple)) and len(raw) == 0):
-        return None
-    ok = isinstance(raw, (list, tuple)) and len(raw) == 2
-    vals = [v for v in raw if isinstance(v, (int, float)) and not isinstance(v, bool)] if ok else []
-    if not ok or len(vals) != 2 or not all(np.isfinite(v) and v > 0 for v in vals):
-        raise InputFormatError(
-            "option init_uncertainty: expected [] (not stated) or [cm, deg], how far the "
-            f"initial guess may be off per axis, both > 0 (e.g. [20, 10]), got {raw!r}"
-        )
-    cm, deg = float(vals[0]), float(vals[1])
-    if cm > 100.0 or deg > 30.0:
-        raise InputFormatError(
-            f"option init_uncertainty: at most [100, 30] (cm, deg), got {raw!r}; a guess "
-            "that rough needs a better one first (measure the mount, or a target-based method)"
-        )
-    return cm / 100.0, float(np.radians(deg))
-
-
-def _global_spread(unc: tuple[float, float] | None) -> list[F64]:
-    """Extra global-stage starts for a stated ``init_uncertainty`` (metres, radians).
-
-    Scaled chart coordinates around the initial guess: the guess turned by plus and minus
-    the stated angle about each rig axis (6 starts; every global stage gets them). On KITTI
-    drive 0005 from uniform +-20 cm / +-10 deg guesses (30 trials) the four search failures
-    were all rotations: 11-14 deg starts ending 12-15 deg off, at false peaks (chiefly in
-    yaw and roll) that the statistic scores about a quarter of the true one; translation
-    offsets up to 27 cm were recovered. Random restarts around the guess land farther from
-    the truth as often as nearer; these starts bracket it on each axis.
-    """
-    if unc is None:
-        return []
-    units = float(np.degrees(unc[1])) * 10.0  # PoseChart: 1 unit = 0.1 deg
-    out = []
-    for axis in (3, 4, 5):
-        for sign in (-1.0, 1.0):
-            s = np.zeros(6)
-            s[axis] = sign * units
-            out.append(s)
-    return out
-
-
-def _rotation_grid(unc: tuple[float, float] | None, per_side: int = 3) -> F64:
-    """(K, 6) scaled chart coordinates: rotations of the guess over a stated
-    ``init_uncertainty`` (metres, radians), a regular grid of ``2 per_side + 1`` angles per
-    rig axis from minus to plus the stated angle, the guess itself left out; (0, 6) when
-    none is stated."""
-    if unc is None:
-        return np.zeros((0, 6))
-    units = float(np.degrees(unc[1])) * 10.0  # PoseChart: 1 unit = 0.1 deg
-    a = np.linspace(-units, units, 2 * per_side + 1)
-    g = np.stack(np.meshgrid(a, a, a, indexing="ij"), axis=-1).reshape(-1, 3)
-    g = g[np.any(g != 0.0, axis=1)]
-    return np.column_stack([np.zeros((g.shape[0], 3)), g])
-
-
-# Spread starts (a stated init_uncertainty) that a stage searches to the end, the best by
-# their score once the coarsest level's compass steps are below _RACE_STEP (scaled units).
-_SPREAD_KEEP = 3
-_RACE_STEP = 2.0
-
-# rough_guess_check: the box (metres, radians per axis) whose rotation grid is scored
-# against the plain search's result: a tape-measure guess.
-_ROUGH_GUESS_BOX = (0.20, float(np.radians(10.0)))
-
-
-def _box_bounds(box: tuple[float, float], max_m: float, max_rad: float) -> tuple[float, float]:
-    """The search region (metres, radians from the start) for a guess off by up to ``box``
-    (metres, radians per axis), at least (``max_m``, ``max_rad``): the truth may sit at a
-    corner of the box (sqrt(3) x per axis), and the region keeps a quarter more than that."""
-    return (max(max_m, 1.25 * np.sqrt(3.0) * box[0]),
-            max(max_rad, 1.25 * np.sqrt(3.0) * box[1]))
-
-
-def _spread_starts(grid: F64, scores: F64, count: int = 6) -> list[F64]:
-    """The ``count`` best-scoring grid rotations (``_rotation_grid``), at most one per
-    neighbourhood: a point within one grid step (every axis; the grid's own spacing) of a
-    better one already taken is skipped, so the starts go to separate hills, not the flanks
-    of one.
-
-    The axis turns (``_global_spread``) miss a guess turned about a combined axis: on the
-    simulated garage, 8 deg (4.6 deg about each axis) left them 2-6 deg off, while a grid
-    point near the truth scores above the rest at the coarsest level and starts inside the
-    basin.
-    """
-    step = float(np.min(np.diff(np.unique(grid[:, 3:]))))
-    order = [i for i in np.argsort(-scores, kind="stable") if np.isfinite(scores[i])]
-    taken: list[int] = []
-    for i in order:
-        if all(np.max(np.abs(grid[i, 3:] - grid[j, 3:])) > step * 1.01 for j in taken):
-            taken.append(int(i))
-        if len(taken) == count:
-            break
-    return [grid[i] for i in taken]
-
-
-def _global_stages(
-    statistic: str, config: Mapping[str, Any]
-) -> list[tuple[str, Mapping[str, Any]]]:
-    """(statistic, config) of each global stage named by option ``coarse_statistic``.
-
-    The option is a comma-separated list: ``own`` (or empty) is the method's own statistic
-    with its own configuration; another name runs that method's global stage with its
-    registered defaults (keeping this run's ``visibility``), e.g. ``edge`` for its wide
-    basin on real streets. ``own,edge`` starts from both and keeps the candidate this
-    statistic scores best.
-    """
-    raw = str(config.get("coarse_statistic", "") or "")
-    names = [t.strip() for t in raw.split(",")] if raw.strip() else ["own"]
-    stages: list[tuple[str, Mapping[str, Any]]] = []
-    seen: set[str] = set()
-    for name in names:
-        stat = statistic if name in ("own", "", statistic) else name
-        if stat not in _STATISTICS:
-            raise InputFormatError(
-                "option coarse_statistic: a comma-separated list of 'own', 'edge', 'mi', "
-                f"'chi2', 'nid', got {raw!r}"
-            )
-        if stat in seen:
-            continue
-        seen.add(stat)
-        if stat == statistic:
-            stages.append((statistic, config))
-        else:
-            stages.append((stat, {**default_config(stat), "visibility": config["visibility"]}))
-    return stages
 
 
 def selected_frames(obs: ScanImageObservations,
@@ -758,13 +381,13 @@ def calibrate_scan_image(
     coarse_restarts = option_int(config, "coarse_restarts", RANGES)
     max_iter = option_int(config, "max_iterations", RANGES)
     final_step = float(config.get("final_step", 0.0))
-    frame_jackknife = _bool_option(config, "frame_jackknife")
+    frame_jackknife = bool_option(config, "frame_jackknife")
     if frame_jackknife and len(obs.frames) < 2:
         raise InsufficientDataError(
             "option frame_jackknife: needs at least 2 frames (leaves one out in turn), "
             f"the data has {len(obs.frames)}"
         )
-    unc = _init_uncertainty(config)
+    unc = init_uncertainty_option(config)
     min_overlap = float(config.get("min_overlap", 0.0))
     levels = [float(b) for b in config["blur_levels_px"]] or [0.0]
     if any(not 0 <= b <= _MAX_BLUR_PX for b in levels):
@@ -776,22 +399,22 @@ def calibrate_scan_image(
             f"option optimizer: 'bb', 'nelder-mead' or 'none', got {config['optimizer']!r}"
         )
     seed = option_int(config, "seed", RANGES)
-    estimate_clock = _estimate_option(config, "estimate_clock_offset", statistic)
+    estimate_clock = estimate_option(config, "estimate_clock_offset", statistic)
     clock_bound = float(config.get("clock_offset_bound_s", 0.05))
     readout = readout_option(config.get("rolling_shutter_s", 0.0))
-    estimate_readout = _estimate_option(config, "estimate_rolling_shutter", statistic)
+    estimate_readout = estimate_option(config, "estimate_rolling_shutter", statistic)
     if estimate_readout and readout > 0.0:
         raise InputFormatError("options rolling_shutter_s and estimate_rolling_shutter: give "
                                "the readout or estimate it, not both")
     readout_bound = readout_bound_option(config.get("rolling_shutter_bound_s", 0.1))
     T_start, start_src = _start(obs, initial)
-    _bool_option(config, "reflectivity_contrast")
+    bool_option(config, "reflectivity_contrast")
     grids: list[ContrastGrid] = []
     obs_c = (obs if statistic == "edge"
              else reflectivity_contrast_observations(obs, config, grids, prep_cache))
     line_px = _line_spacing_px(grids, obs.cameras)
     lines_far_apart = line_px is not None and line_px > _SPARSE_LINES_PX
-    sparse = (_bool_option(config, "sparse_lines_blur") and lines_far_apart
+    sparse = (bool_option(config, "sparse_lines_blur") and lines_far_apart
               and levels == [float(b) for b in HISTOGRAM_DEFAULTS["blur_levels_px"]])
     if sparse:
         # Laser lines far apart in the image (a 16-line head on a large image): at the
@@ -842,31 +465,31 @@ def calibrate_scan_image(
 
     max_m = float(config["max_offset_m"])
     max_rad = float(np.radians(float(config["max_offset_deg"])))
-    information_polish = _bool_option(config, "information_polish")
+    information_polish = bool_option(config, "information_polish")
     # auto: clouds on the angular grid, where the final search stopped short of the
     # statistic's peak next to the reference (shuffled KITTI, docs/targetless.md)
-    ridge = _auto_option(config, "ridge_scan", pairs.frames_without_lines > 0)
+    ridge = auto_option(config, "ridge_scan", pairs.frames_without_lines > 0)
     # the scan follows the information polish, on the histogram statistics' costs only
     ridge = ridge and information_polish and statistic != "edge"
     # auto: not where the laser lines lie far apart; on a simulated VLP-16 at 1242 x 375
     # (25 px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
     # (docs/targetless.md, "The fitted peak")
-    peak_fit = _auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
-    peak_half_width = float(config.get("peak_fit_half_width", _PEAK_FIT_HALF_WIDTH))
-    narrow_box = peak_half_width < _PEAK_FIT_HALF_WIDTH
+    peak_fit = auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
+    peak_half_width = float(config.get("peak_fit_half_width", PEAK_FIT_HALF_WIDTH))
+    narrow_box = peak_half_width < PEAK_FIT_HALF_WIDTH
     peak_agree = float(config.get("peak_fit_agree_units", 0.0))
     peak_fallbacks = 0
-    _bool_option(config, "rough_guess_check")
+    bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
     # poses, and on KITTI's 2-3-frame sets the extra starts found more of them (docs/targetless.md).
     wants_check = (unc is None and bool(config.get("rough_guess_check", False))
                    and bool(config["global_search"]))
-    auto = wants_check and len(obs.frames) > _FEW_FRAMES
+    auto = wants_check and len(obs.frames) > FEW_FRAMES
     if unc is not None:
-        max_m, max_rad = _box_bounds(unc, max_m, max_rad)
+        max_m, max_rad = box_bounds(unc, max_m, max_rad)
 
-    stages = _global_stages(statistic, config)
+    stages = global_stages(statistic, config)
 
     def _overlap_floor(c: HistogramCost | EdgeCost) -> HistogramCost | EdgeCost:
         # A statistic of a few votes is noise: on KITTI drive 0005, from a guess 17 cm /
@@ -910,7 +533,7 @@ def calibrate_scan_image(
     # the stage used another one); the best goes on to the local stage. Multi-start, choose
     # by the objective. ``restarts`` counts the own stage's random restarts,
     # ``coarse_restarts`` each other stage's; a stated ``init_uncertainty`` adds the
-    # ``_global_spread`` turns and the best separate points of a ``_rotation_grid``.
+    # ``global_spread`` turns and the best separate points of a ``rotation_grid``.
     def random_start() -> F64:
         return chart0.transform(
             np.concatenate([rng.uniform(-10, 10, 3), rng.uniform(-30, 30, 3)])
@@ -920,14 +543,14 @@ def calibrate_scan_image(
 
     def spread_starts(box: tuple[float, float], grid: F64, grid_scores: F64) -> list[F64]:
         # the guess turned about each axis and the grid's best separate points
-        return [chart0.transform(g) for g in _global_spread(box)
-                + _spread_starts(grid, grid_scores, count=3)]
+        return [chart0.transform(g) for g in global_spread(box)
+                + grid_starts(grid, grid_scores, count=3)]
 
     spread: list[F64] = []
     if unc is not None and config["global_search"]:
         # A rotation grid over the stated box, scored by this statistic at its coarsest
         # level at the guess's translation; its best separate points start every stage.
-        grid = _rotation_grid(unc)
+        grid = rotation_grid(unc)
         grid_scores = chart0.evaluate(cost_at(levels[0], T_start, coarse=True), grid)
         evals += grid.shape[0]
         spread = spread_starts(unc, grid, grid_scores)
@@ -981,10 +604,10 @@ def calibrate_scan_image(
                 (Tc, None, step0) for Tc in stage_starts
             ]
             n_dropped = 0
-            race = bool(spread) and bool(config["global_search"]) and step0 >= _RACE_STEP
+            race = bool(spread) and bool(config["global_search"]) and step0 >= RACE_STEP
             if race:
                 # Race the spread starts: each searches the coarsest level down to steps of
-                # _RACE_STEP, and only the _SPREAD_KEEP best of them go on from where they
+                # RACE_STEP, and only the SPREAD_KEEP best of them go on from where they
                 # stopped (the compass search's state is its point and step, so a kept
                 # start follows the same path as without the race). Most end on the flanks
                 # of false peaks that already score well below the true one there.
@@ -993,13 +616,13 @@ def calibrate_scan_image(
                     next(bar_it, None)
                     cost = cost_at(blurs[0], Tc, global_stat, global_cfg, coarse=True)
                     chart = PoseChart(Tc)
-                    r = compass_search(cost, chart, start_step=step0, min_step=_RACE_STEP)
+                    r = compass_search(cost, chart, start_step=step0, min_step=RACE_STEP)
                     evals += r.evaluations
                     raced.append((float(r.value), Tc, r.s))
                 stopped = step0
-                while stopped >= _RACE_STEP:  # the step at which the race's searches stopped
+                while stopped >= RACE_STEP:  # the step at which the race's searches stopped
                     stopped *= 0.5
-                order = sorted(range(len(raced)), key=lambda i: -raced[i][0])[:_SPREAD_KEEP]
+                order = sorted(range(len(raced)), key=lambda i: -raced[i][0])[:SPREAD_KEEP]
                 queue += [(raced[i][1], raced[i][2], stopped) for i in sorted(order)]
                 n_dropped = len(raced) - len(order)
             else:
@@ -1032,19 +655,19 @@ def calibrate_scan_image(
     rough: dict[str, Any] | None = None
     if wants_check and not auto:
         rough = {"rough": False,
-                 "skipped": f"{len(obs.frames)} frames (runs on more than {_FEW_FRAMES})"}
+                 "skipped": f"{len(obs.frames)} frames (runs on more than {FEW_FRAMES})"}
     if auto and best is not None:
-        # rough_guess_check: the rotation grid of a tape-measure box (_ROUGH_GUESS_BOX),
+        # rough_guess_check: the rotation grid of a tape-measure box (ROUGH_GUESS_BOX),
         # scored as a stated box's grid is (the statistic's coarsest level, at the guess's
         # translation), against the plain search's best candidate on the same cost. If a
         # grid point scores higher, that candidate is not the coarse peak it should be
         # (from a guess 11-14 deg off on KITTI it was a false peak; a right one outscores
         # every grid point, which misses a sharp peak by up to 1.7 deg per axis), and the
         # stated box's extra starts are searched too.
-        box_m, box_rad = _box_bounds(_ROUGH_GUESS_BOX, max_m, max_rad)
+        box_m, box_rad = box_bounds(ROUGH_GUESS_BOX, max_m, max_rad)
         check_cost = _bounded(raw_cost_at(levels[0], T_start, coarse=True), T_start, box_m,
                               box_rad)
-        grid = _rotation_grid(_ROUGH_GUESS_BOX)
+        grid = rotation_grid(ROUGH_GUESS_BOX)
         scores = chart0.evaluate(check_cost, np.vstack([grid, chart0.coords(best[1])]))
         evals += scores.shape[0]
         grid_scores, found = scores[:-1], float(scores[-1])
@@ -1060,7 +683,7 @@ def calibrate_scan_image(
             rough["best_grid_rotation_deg"] = round(float(np.linalg.norm(g_best[3:])) / 10, 2)
         if is_rough:
             max_m, max_rad = box_m, box_rad
-            search_stages(spread_starts(_ROUGH_GUESS_BOX, grid, grid_scores), False,
+            search_stages(spread_starts(ROUGH_GUESS_BOX, grid, grid_scores), False,
                           f"{statistic} search (rough guess)")
     assert best is not None
     T = T_global = best[1]
@@ -1117,7 +740,7 @@ def calibrate_scan_image(
             else:
                 r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
                                         samples=_PEAK_FIT_SAMPLES,
-                                        half_width=_PEAK_FIT_HALF_WIDTH, fit=fit_at_T1)
+                                        half_width=PEAK_FIT_HALF_WIDTH, fit=fit_at_T1)
                 evals += r_peak.evaluations
                 if r_narrow is not None and np.linalg.norm(r_narrow.s - r_peak.s) <= peak_agree:
                     r_peak = r_narrow
@@ -1312,8 +935,15 @@ def calibrate_scan_image(
             crlb_note = str(exc)
     jk: dict[str, Any] | None = None
     if frame_jackknife:
-        cov_jk, jk = _frame_jackknife(obs, statistic, config, initial, method, T,
-                                     prep_cache)
+        sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
+
+        def run_without(keep: Sequence[int]) -> CalibrationResult:
+            # every subset's frames are the data's: their preparation, done by this run, is
+            # done once
+            return calibrate_scan_image(obs.subset(frames=list(keep)), statistic, sub_cfg,
+                                        initial, method, prep_cache=prep_cache)
+
+        cov_jk, jk = jackknife_frames(len(obs.frames), T, run_without)
         if cov is not None:
             # How many model sigmas the frames' spread spans along its worst direction:
             # the square root of the largest eigenvalue of cov^-1 cov_jk.
@@ -1359,7 +989,7 @@ def calibrate_scan_image(
         # a flat direction's top unresolved (or, with peak_fit_agree_units, lay further
         # from the default box's top), so that the default box's fit was taken
         "peak_fit_fallbacks": peak_fallbacks,
-        # init_uncertainty's extra starts dropped in the race (all but _SPREAD_KEEP a stage)
+        # init_uncertainty's extra starts dropped in the race (all but SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result
         # (then init_uncertainty [20, 10]'s extra starts were searched too), both scores
@@ -1404,7 +1034,7 @@ def calibrate_scan_image(
             "searched too (about twice the time); for a guess rougher than 20 cm / 10 deg per "
             "axis, state init_uncertainty"
         )
-    guidance = _guidance(jk, len(obs.frames), pairs.frames_without_lines,
+    guidance = guidance_lines(jk, len(obs.frames), pairs.frames_without_lines,
                          model_covariance=cov is not None)
     if guidance:
         diag["guidance"] = guidance
@@ -1417,35 +1047,6 @@ def calibrate_scan_image(
         diag["crlb_sigma_deg"] = [round(float(np.degrees(v)), 4) for v in sig0[3:]]
         diag["covariance_inflation"] = round(inflation, 2)
     return CalibrationResult(method, tuple(extr), diag, dict(config))
-
-
-def _bool_option(config: Mapping[str, Any], name: str) -> bool:
-    """Option ``name``: true or false (False when absent). Raises InputFormatError."""
-    value = config.get(name, False)
-    if not isinstance(value, bool):
-        raise InputFormatError(f"option {name}: expected true or false, got {value!r}")
-    return value
-
-
-def _auto_option(config: Mapping[str, Any], name: str, auto: bool) -> bool:
-    """Option ``name``: true, false, or None / ``"auto"`` (absent: None), which gives
-    ``auto``. Raises InputFormatError."""
-    value = config.get(name)
-    if value is None or value == "auto":
-        return auto
-    if not isinstance(value, bool):
-        raise InputFormatError(f"option {name}: expected true, false or auto, got {value!r}")
-    return value
-
-
-def _estimate_option(config: Mapping[str, Any], name: str, statistic: str) -> bool:
-    """A timing parameter's ``estimate_...`` option: a boolean, and only for the histogram
-    statistics, whose profile and information estimate it. Raises InputFormatError."""
-    value = _bool_option(config, name)
-    if value and statistic == "edge":
-        raise InputFormatError(f"option {name}: for mi, chi2 and nid (the histogram "
-                               "statistics' profile and information)")
-    return value
 
 
 def _timing_diagnostics(key: str, fit: ProfileFit, sigma_s: float, sigma0_s: float,
