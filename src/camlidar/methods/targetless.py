@@ -88,6 +88,7 @@ from camlidar.methods.targetless_clock import (
     fit_clock_offset,
 )
 from camlidar.methods.targetless_guidance import FEW_FRAMES, guidance_lines, jackknife_frames
+from camlidar.methods.targetless_local import LocalStage
 from camlidar.methods.targetless_options import (
     DEFAULTS,
     EDGE_DEFAULTS,
@@ -119,22 +120,13 @@ from camlidar.methods.targetless_starts import (
     grid_starts,
     rotation_grid,
 )
-from camlidar.optim.barzilai_borwein import AscentResult, barzilai_borwein_ascent
-from camlidar.optim.compass_search import compass_search, information_directions
+from camlidar.optim.compass_search import compass_search
 from camlidar.optim.crlb import (
     block_inflation,
     crlb_covariance,
-    fisher_information,
     score_table,
 )
-from camlidar.optim.nelder_mead import nelder_mead_ascent
 from camlidar.optim.pose_search import BatchObjective, PoseChart
-from camlidar.optim.ridge_scan import (
-    QuadraticFit,
-    RidgeScan,
-    quadratic_peak,
-    ridge_scan,
-)
 from camlidar.progress import progress
 
 __all__ = [
@@ -329,19 +321,6 @@ def _line_spacing_px(grids: list[ContrastGrid], cameras: tuple[Any, ...]) -> flo
     return float(np.median(spacing)) * fy
 
 
-# Rounds of the final search along the Fisher information's axes (each takes the axes again
-# where the last one ended). On two simulated streets 10 rounds ended where 3 did.
-_INFORMATION_ROUNDS = 3
-# Ridge scans of the final search (each from where the last climb ended), and the rng stream
-# of their quadratic's samples beside the option ``seed``.
-_RIDGE_ROUNDS = 3
-_RIDGE_STREAM = 1
-# The peak fit's rng stream, and its samples per fit (two fits; 240 measured on simulated
-# streets, docs/targetless.md "The fitted peak")
-_PEAK_FIT_STREAM = 2
-_PEAK_FIT_SAMPLES = 240
-
-
 def selected_frames(obs: ScanImageObservations,
                     config: Mapping[str, Any]) -> ScanImageObservations:
     """The frames option ``config["frames"]`` applied to ``obs`` (all frames when empty)."""
@@ -475,10 +454,11 @@ def calibrate_scan_image(
     # (25 px) the fitted top lay 2 mm out along the ridge, and the RMS error was no smaller
     # (docs/targetless.md, "The fitted peak")
     peak_fit = auto_option(config, "peak_fit", not lines_far_apart) and statistic != "edge"
-    peak_half_width = float(config.get("peak_fit_half_width", PEAK_FIT_HALF_WIDTH))
-    narrow_box = peak_half_width < PEAK_FIT_HALF_WIDTH
-    peak_agree = float(config.get("peak_fit_agree_units", 0.0))
-    peak_fallbacks = 0
+    local = LocalStage(
+        optimizer=str(config["optimizer"]), max_iter=max_iter, final_step=final_step,
+        information_polish=information_polish, ridge=ridge, peak_fit=peak_fit,
+        peak_half_width=float(config.get("peak_fit_half_width", PEAK_FIT_HALF_WIDTH)),
+        peak_agree=float(config.get("peak_fit_agree_units", 0.0)), seed=seed)
     bool_option(config, "rough_guess_check")
     # Not stated: the plain search's result may still be checked against a rotation grid
     # over a tape-measure guess's box. Not on few frames: there the statistic prefers wrong
@@ -691,126 +671,10 @@ def calibrate_scan_image(
         pairs = pairs.with_rolling_shutter(readout, T)
         cost_cache.clear()
 
-    def polish(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
-        """The final search from ``T0`` (``climb``); with ``ridge`` (option ``ridge_scan``,
-        histogram statistics with ``information_polish``) then ridge scans
-        (``optim.ridge_scan``), each higher point found climbed again (at most
-        _RIDGE_ROUNDS); with ``peak_fit`` (option ``peak_fit``) then the top of the
-        quadratic fitted about that end (``optim.quadratic_peak``)."""
-        nonlocal evals, peak_fallbacks
-        T1 = climb(c, T0, raw)
-        # the last ridge scan's fit when it was made about T1 (it found nothing higher)
-        fit_at_T1: QuadraticFit | None = None
-        if ridge:
-            # Then along the ridge as a quadratic over a wider box sees it, where the steps
-            # above stop on its bumps; each move climbs again (the same rng every call, so
-            # the result does not depend on how often the final search ran before).
-            rng_ridge = np.random.default_rng((seed, _RIDGE_STREAM))
-            for _ in range(_RIDGE_ROUNDS):
-                ch = PoseChart(T1)
-                r_scan = ridge_scan(c, ch, rng_ridge)
-                evals += r_scan.evaluations
-                if not np.any(r_scan.s):
-                    fit_at_T1 = r_scan.fit
-                    break
-                T1 = climb(c, ch.transform(r_scan.s), raw)
-        if peak_fit:
-            # Not climbed again: the top of the fit is the estimate, not a start (measured
-            # on simulated streets, 10 scans at 414 x 125: rho_y's spread 3.2 -> 1.7 mm).
-            # After a ridge scan that stayed put, the top of its fit (about the same point;
-            # 120 samples, which gave the 240's 10-scan row in simulation) instead of a new
-            # one: a shuffled KITTI rig trial took 10.7 CPU s with a new fit, 8.9-9.8 s
-            # with this, in 481 fewer evaluations (docs/targetless.md, "Reusing the ridge scan's
-            # fit").
-            ch = PoseChart(T1)
-            r_narrow: RidgeScan | None = None
-            if narrow_box:
-                # A narrower box first (option peak_fit_half_width): the default box's top
-                # lay further out along the ridge (docs/targetless.md, "A narrower box with a
-                # fallback"); it stands only where it resolves both flat directions' tops
-                # (and, with peak_fit_agree_units, lies near the default box's top).
-                r_narrow = quadratic_peak(
-                    c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM, 1)),
-                    samples=_PEAK_FIT_SAMPLES, half_width=peak_half_width)
-                evals += r_narrow.evaluations
-                if r_narrow.resolved < 2:
-                    r_narrow = None
-            if r_narrow is not None and peak_agree <= 0.0:
-                r_peak = r_narrow
-            else:
-                r_peak = quadratic_peak(c, ch, np.random.default_rng((seed, _PEAK_FIT_STREAM)),
-                                        samples=_PEAK_FIT_SAMPLES,
-                                        half_width=PEAK_FIT_HALF_WIDTH, fit=fit_at_T1)
-                evals += r_peak.evaluations
-                if r_narrow is not None and np.linalg.norm(r_narrow.s - r_peak.s) <= peak_agree:
-                    r_peak = r_narrow
-                elif narrow_box:
-                    peak_fallbacks += 1
-            if np.any(r_peak.s):
-                T1 = ch.transform(r_peak.s)
-        return T1
-
-    def climb(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
-        """The compass search with sub-unit steps (``final_step``) from ``T0``; with
-        ``information_polish`` (histogram statistics, ``raw`` the cost ``c`` bounds) then
-        along the principal axes of the Fisher information (``climb_information_axes``)."""
-        nonlocal evals
-        fchart = PoseChart(T0)
-        fine = compass_search(c, fchart, start_step=0.5, min_step=final_step)
-        evals += fine.evaluations
-        T1 = fchart.transform(fine.s)
-        if not (information_polish and isinstance(raw, HistogramCost)):
-            return T1
-        return climb_information_axes(c, T1, raw)
-
-    def climb_information_axes(c: BatchObjective, T1: F64, raw: HistogramCost) -> F64:
-        """The compass search along the Fisher information's principal axes at ``T1``,
-        taken again where each round ended (at most _INFORMATION_ROUNDS)."""
-        nonlocal evals
-        # Measured on simulated streets (docs/targetless.md, 10 stops at 414 x 125, 40 trials): the
-        # axis search ended up to 0.7 units short of the peak along the ridge; these rounds
-        # took rho_y's spread from 2.17 to 1.93 mm (1.50 to 1.32 CRLB) and rho_x's from 2.52
-        # to 1.82 mm, for 60-372 more evaluations (0.1-0.5 s).
-        for _ in range(_INFORMATION_ROUNDS):
-            ch = PoseChart(T1)
-            dirs = information_directions(fisher_information(raw.pdfs, ch), ch)
-            r = compass_search(c, ch, start_step=0.5, min_step=final_step, directions=dirs)
-            evals += r.evaluations + 13  # and the information's 13 histograms
-            if not np.any(r.s):
-                break
-            T1 = ch.transform(r.s)
-        return T1
-
-    converged = True
-    iterations = 0
-
-    def local_stage(c: BatchObjective, T0: F64, raw: HistogramCost | EdgeCost) -> F64:
-        """The local ascent on the finest level from ``T0`` on ``c`` (``raw`` bounded),
-        then the final search."""
-        nonlocal evals, iterations, converged
-        chart = PoseChart(T0)
-        local: AscentResult | None
-        if config["optimizer"] == "bb":
-            local = barzilai_borwein_ascent(c, chart, max_iter=max_iter)
-        elif config["optimizer"] == "nelder-mead":
-            local = nelder_mead_ascent(c, chart, max_evals=max_iter * 13)
-        else:
-            return T0
-        evals += local.evaluations
-        iterations += local.iterations
-        converged = converged and local.converged
-        T1 = chart.transform(local.s)
-        # The ascent's gradient takes 1-unit central differences (1 cm, 0.1 deg), far wider
-        # than the CRLB (~1 mm, ~0.005 deg on a 10-scan street), and stops short: in
-        # simulation its end scored *below* the truth, on the ridge of the coupled
-        # translation-down / pitch direction. A compass search with sub-unit steps climbs
-        # to the peak (half the bias there; 85-230 more evaluations).
-        return polish(c, T1, raw) if final_step > 0 else T1
-
     # Local stage on the finest level.
     raw_cost = raw_cost_at(levels[-1], T)
     cost = _bounded(raw_cost, T_start, max_m, max_rad)
-    T = local_stage(cost, T, raw_cost)
+    T = local.ascend(cost, T, raw_cost)
 
     def refine(c: HistogramCost, T0: F64) -> tuple[F64, float, int]:
         # a timing profile's pose search: the final search's compass steps, from a
@@ -880,15 +744,15 @@ def calibrate_scan_image(
                 at_offset = raw_cost.with_clock_offset(clock.value_s)
             cost = _bounded(at_offset, T_start, max_m, max_rad)
             if local_first:
-                T = local_stage(cost, T_global, at_offset)
+                T = local.ascend(cost, T_global, at_offset)
             elif final_step > 0 and config["optimizer"] != "none":
                 # without an optimizer the local stage polishes nothing either
-                T = polish(cost, T, at_offset)
+                T = local.polish(cost, T, at_offset)
     elif timing_fit is not None and final_step > 0 and config["optimizer"] != "none":
         # A timing fit without a readout to take the rows again (a clock offset alone, or
         # a readout found at 0): its pose is a profile search's, along the axes only. The
         # final search, as every other result gets, at the fitted offset.
-        T = polish(cost, T, timing_fit.cost)
+        T = local.polish(cost, T, timing_fit.cost)
     value = float(cost(T[None])[0])
     if not np.isfinite(value):
         raise InsufficientDataError(
@@ -962,9 +826,9 @@ def calibrate_scan_image(
     diag: dict[str, Any] = {
         "cost": value,
         "statistic": statistic,
-        "iterations": int(iterations),
-        "evaluations": int(evals),
-        "converged": bool(converged),
+        "iterations": int(local.iterations),
+        "evaluations": int(evals + local.evaluations),
+        "converged": bool(local.converged),
         "pairs": int(pairs.n_pairs),
         "points": int(raw_cost.n_points),
         "start": start_src,
@@ -988,7 +852,7 @@ def calibrate_scan_image(
         # with peak_fit_half_width below the default: the peak fits whose narrower box left
         # a flat direction's top unresolved (or, with peak_fit_agree_units, lay further
         # from the default box's top), so that the default box's fit was taken
-        "peak_fit_fallbacks": peak_fallbacks,
+        "peak_fit_fallbacks": local.peak_fallbacks,
         # init_uncertainty's extra starts dropped in the race (all but SPREAD_KEEP a stage)
         "spread_starts_dropped": raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result
