@@ -40,12 +40,12 @@ def runs(garage):  # type: ignore[no-untyped-def]
     """From the rough guess: the plain search (rough_guess_check off, the default before
     it), the default and init_uncertainty=[20, 10]; the plain run's histogram costs are kept
     to check their vote floor."""
-    import camlidar.methods.targetless as tl
+    import camlidar.methods.targetless_costs as tc
 
     m = get_method("mi")
     init = _rough_guess(garage.truth.primary.T)
     built: list[Any] = []
-    real = tl.make_cost
+    real = tc.make_cost
 
     def keep(*args: Any, **kwargs: Any) -> Any:
         c = real(*args, **kwargs)
@@ -53,7 +53,7 @@ def runs(garage):  # type: ignore[no-untyped-def]
         return c
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(tl, "make_cost", keep)
+    mp.setattr(tc, "make_cost", keep)
     try:
         plain = m.calibrate(
             garage.observations,
@@ -224,16 +224,16 @@ def test_a_raced_start_that_is_kept_follows_its_path(garage, monkeypatch) -> Non
     """All nine spread starts kept: the race (to 2-unit steps, then on from there) gives the
     same bits as searching each start straight through (no race: a race step above the
     starting step)."""
-    import camlidar.methods.targetless as tl
+    import camlidar.methods.targetless_global as tg
 
     m = get_method("mi")
     # a cheaper run: the own stage only, one blur level fewer
     cfg = resolve_config(m, {"covariance": False, "init_uncertainty": [20.0, 10.0],
                              "coarse_statistic": "own", "blur_levels_px": [1.0, 0.0]})
     init = _rough_guess(garage.truth.primary.T)
-    monkeypatch.setattr(tl, "SPREAD_KEEP", 9)
+    monkeypatch.setattr(tg, "SPREAD_KEEP", 9)
     raced = m.calibrate(garage.observations, cfg, init)
-    monkeypatch.setattr(tl, "RACE_STEP", 1e9)
+    monkeypatch.setattr(tg, "RACE_STEP", 1e9)
     straight = m.calibrate(garage.observations, cfg, init)
     assert raced.diagnostics["spread_starts_dropped"] == 0
     assert np.array_equal(raced.primary.T, straight.primary.T)

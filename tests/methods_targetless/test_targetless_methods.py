@@ -75,7 +75,7 @@ def test_coarse_statistic_option_lists_theglobal_stages() -> None:
 
 
 def test_polish_leaves_a_candidate_of_another_basin_alone() -> None:
-    from camlidar.methods.targetless import _polish
+    from camlidar.methods.targetless_global import polish_candidate
 
     calls: list[int] = []
 
@@ -85,9 +85,9 @@ def test_polish_leaves_a_candidate_of_another_basin_alone() -> None:
         return 1.0 - np.abs(T[:, 0, 3] - 0.03)
 
     T0 = np.eye(4)
-    same, n = _polish(bowl, T0, best=3.0)  # 0.97 < half of 3: not polished
+    same, n = polish_candidate(bowl, T0, best=3.0)  # 0.97 < half of 3: not polished
     assert n == 1 and sum(calls) == 1 and np.array_equal(same, T0)
-    moved, n = _polish(bowl, T0, best=1.0)
+    moved, n = polish_candidate(bowl, T0, best=1.0)
     assert n > 1 and abs(moved[0, 3] - 0.03) < 0.006  # 2 cm steps down to 0.5 cm
 
 
@@ -151,16 +151,16 @@ def test_typed_errors(garage) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_no_depth_edges_skips_the_edge_start_and_says_so(garage, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import camlidar.methods.targetless as tl
+    import camlidar.methods.targetless_costs as tc
 
-    real = tl.make_cost
+    real = tc.make_cost
 
     def no_edges(statistic, *args, **kwargs):  # type: ignore[no-untyped-def]
         if statistic == "edge":
             raise InsufficientDataError("only 3 lidar points on range discontinuities")
         return real(statistic, *args, **kwargs)
 
-    monkeypatch.setattr(tl, "make_cost", no_edges)
+    monkeypatch.setattr(tc, "make_cost", no_edges)
     m = get_method("nid")
     res = m.calibrate(garage.observations, resolve_config(m, {"covariance": False}), None)
     assert [c["stage"] for c in res.diagnostics["global_candidates"]] == ["nid"]

@@ -65,11 +65,9 @@ from camlidar.costs.reflectivity_contrast import (
 from camlidar.costs.scan_image_cost import (
     EdgeCost,
     HistogramCost,
-    PreparedPairs,
     PrepCache,
     cached,
     prepare_pairs,
-    visibility_mask,
 )
 from camlidar.data.extrinsic import Extrinsic
 from camlidar.data.result import CalibrationResult
@@ -87,6 +85,8 @@ from camlidar.methods.targetless_clock import (
     clock_offset_covariance,
     fit_clock_offset,
 )
+from camlidar.methods.targetless_costs import RunCosts, make_cost
+from camlidar.methods.targetless_global import GlobalStage
 from camlidar.methods.targetless_guidance import FEW_FRAMES, guidance_lines, jackknife_frames
 from camlidar.methods.targetless_local import LocalStage
 from camlidar.methods.targetless_options import (
@@ -111,14 +111,8 @@ from camlidar.methods.targetless_readout import (
     readout_covariance,
 )
 from camlidar.methods.targetless_starts import (
-    RACE_STEP,
-    ROUGH_GUESS_BOX,
-    SPREAD_KEEP,
     box_bounds,
-    global_spread,
     global_stages,
-    grid_starts,
-    rotation_grid,
 )
 from camlidar.optim.compass_search import compass_search
 from camlidar.optim.crlb import (
@@ -126,8 +120,7 @@ from camlidar.optim.crlb import (
     crlb_covariance,
     score_table,
 )
-from camlidar.optim.pose_search import BatchObjective, PoseChart
-from camlidar.progress import progress
+from camlidar.optim.pose_search import PoseChart
 
 __all__ = [
     "DEFAULTS",
@@ -184,71 +177,6 @@ def reflectivity_contrast_observations(
 def _contrast_cloud(cl: Any, sigma: float) -> tuple[Any, ContrastGrid]:
     c, grid = reflectivity_contrast_and_grid(cl.xyz, cl.intensity, cl.ring, sigma)
     return dataclasses.replace(cl, intensity=c), grid
-
-
-def make_cost(
-    statistic: str,
-    pairs: PreparedPairs,
-    config: Mapping[str, Any],
-    blur_px: float,
-    mask: NDArray[np.bool_] | None = None,
-    cache: PrepCache | None = None,
-) -> HistogramCost | EdgeCost:
-    """The cost a method optimises at one coarse-to-fine level (``statistic`` or ``edge``)."""
-    if statistic == "edge":
-        # Edges need more blur than intensities for the same basin: x2, at least 1 px.
-        return EdgeCost(pairs, blur_px=max(2.0 * blur_px, 1.0), mask=mask, cache=cache)
-    return HistogramCost(
-        pairs,
-        statistic,
-        bins=int(config["bins"]),
-        smoothing=bool(config["smoothing"]),
-        soft=bool(config["soft_binning"]),
-        blur_px=blur_px,
-        mask=mask,
-        contrast_px=float(config.get("contrast_px", 0.0)),
-        cache=cache,
-    )
-
-
-def _bounded(cost: BatchObjective, T_start: F64, max_m: float, max_rad: float) -> BatchObjective:
-    """``cost`` with candidates farther than (max_m, max_rad) from the start scored -inf.
-
-    Along weakly observed directions (the optical axis) a statistic can keep rising far from
-    any plausible mount; a perception engineer knows the mount to a few decimetres and
-    degrees, so the search stays inside that region instead of running away.
-    """
-    T_inv = se3.inverse(T_start)
-
-    def f(T: F64) -> F64:
-        T = np.asarray(T, dtype=np.float64).reshape(-1, 4, 4)
-        v = np.asarray(cost(T), dtype=np.float64).copy()
-        # one vectorised log for the batch: a loop over se3_log took about 0.15 s of a
-        # 3 s run (some 4000 candidates)
-        d = se3.se3_log_many(T @ T_inv)
-        out = ((np.sqrt(np.einsum("ij,ij->i", d[:, :3], d[:, :3])) > max_m)
-               | (np.sqrt(np.einsum("ij,ij->i", d[:, 3:], d[:, 3:])) > max_rad))
-        v[out] = -np.inf
-        return v
-
-    return f
-
-
-def _polish(cost: BatchObjective, T: F64, best: float | None) -> tuple[F64, int]:
-    """A short compass search on the method's statistic from another stage's candidate ``T``.
-
-    From a good candidate it ends within a dozen moves (KITTI). A candidate scoring under
-    half the best so far lies in another basin (the edge score misled by the simulator's
-    textures scores 10x lower): a polish changes a score by a few per cent, so it is left
-    as it is instead of walking for seconds without a chance to win.
-    Returns the polished (4, 4) pose and the evaluations spent.
-    """
-    v = float(cost(T[None])[0])
-    if best is not None and not v >= 0.5 * best:
-        return T, 1
-    chart = PoseChart(T)
-    r = compass_search(cost, chart, start_step=2.0, min_step=0.5, max_iter=25)
-    return chart.transform(r.s), r.evaluations + 1
 
 
 def _start(obs: ScanImageObservations, initial: CalibrationResult | None) -> tuple[F64, str]:
@@ -438,9 +366,7 @@ def calibrate_scan_image(
                 "reflectivity is constant over all points: MI/chi2/NID have nothing to match; "
                 "use the 'edge' method"
             )
-    rng = np.random.default_rng(seed)
-    evals = 0
-    T = T_start
+    evals = 0  # the timing fits' evaluations (the stages count their own)
 
     max_m = float(config["max_offset_m"])
     max_rad = float(np.radians(float(config["max_offset_deg"])))
@@ -468,219 +394,35 @@ def calibrate_scan_image(
     auto = wants_check and len(obs.frames) > FEW_FRAMES
     if unc is not None:
         max_m, max_rad = box_bounds(unc, max_m, max_rad)
+    costs = RunCosts(statistic, config, pairs, coarse_pairs, T_start, max_m, max_rad,
+                     min_overlap, prep_cache)
 
-    stages = global_stages(statistic, config)
-
-    def _overlap_floor(c: HistogramCost | EdgeCost) -> HistogramCost | EdgeCost:
-        # A statistic of a few votes is noise: on KITTI drive 0005, from a guess 17 cm /
-        # 11 deg off (mostly pitch), the own search climbed to a pose 20 deg off where 10 of
-        # 2e5 points still project, and its MI (0.079) beat the true peak's (0.005). From
-        # +-20 cm / +-10 deg guesses the truth kept at least 0.75 of the guess's votes on
-        # every KITTI set (30 guesses each).
-        if isinstance(c, HistogramCost) and min_overlap > 0:
-            c.min_votes = max(c.min_votes, int(np.ceil(min_overlap * c.votes(T_start))))
-        return c
-
-    cost_cache: dict[tuple[str, float, int, bool], HistogramCost | EdgeCost] = {}
-
-    def raw_cost_at(
-        level_blur: float, T_ref: F64, stat: str = statistic, cfg: Mapping[str, Any] = config,
-        coarse: bool = False,
-    ) -> HistogramCost | EdgeCost:
-        pp = coarse_pairs if coarse else pairs
-        if cfg["visibility"]:  # the mask depends on the pose: no reuse
-            return _overlap_floor(make_cost(stat, pp, cfg, level_blur,
-                                            visibility_mask(pp, T_ref), prep_cache))
-        # Without visibility a level's cost does not depend on the pose: build it once (the
-        # blurred images, bins and compacted points) for every start and stage.
-        key = (stat, level_blur, id(cfg), coarse and pp is not pairs)
-        if key not in cost_cache:
-            cost_cache[key] = _overlap_floor(make_cost(stat, pp, cfg, level_blur, None,
-                                                       prep_cache))
-        return cost_cache[key]
-
-    def cost_at(
-        level_blur: float, T_ref: F64, stat: str = statistic, cfg: Mapping[str, Any] = config,
-        coarse: bool = False,
-    ) -> BatchObjective:
-        return _bounded(raw_cost_at(level_blur, T_ref, stat, cfg, coarse), T_start, max_m,
-                        max_rad)
-
-    # Global stage: coarse-to-fine compass search on each stage's statistic, from the start,
-    # from random restarts and, for every stage after the first, from the best candidate so
-    # far (a stage with a wider basin then also gets to widen that one's). Every candidate is
-    # scored by *this* statistic at the finest level (after a small-step search on it when
-    # the stage used another one); the best goes on to the local stage. Multi-start, choose
-    # by the objective. ``restarts`` counts the own stage's random restarts,
-    # ``coarse_restarts`` each other stage's; a stated ``init_uncertainty`` adds the
-    # ``global_spread`` turns and the best separate points of a ``rotation_grid``.
-    def random_start() -> F64:
-        return chart0.transform(
-            np.concatenate([rng.uniform(-10, 10, 3), rng.uniform(-30, 30, 3)])
-        )
-
-    chart0 = PoseChart(T_start)
-
-    def spread_starts(box: tuple[float, float], grid: F64, grid_scores: F64) -> list[F64]:
-        # the guess turned about each axis and the grid's best separate points
-        return [chart0.transform(g) for g in global_spread(box)
-                + grid_starts(grid, grid_scores, count=3)]
-
-    spread: list[F64] = []
-    if unc is not None and config["global_search"]:
-        # A rotation grid over the stated box, scored by this statistic at its coarsest
-        # level at the guess's translation; its best separate points start every stage.
-        grid = rotation_grid(unc)
-        grid_scores = chart0.evaluate(cost_at(levels[0], T_start, coarse=True), grid)
-        evals += grid.shape[0]
-        spread = spread_starts(unc, grid, grid_scores)
-    best: tuple[float, F64] | None = None
-    candidates: list[dict[str, Any]] = []
-    own: tuple[str, Mapping[str, Any]] = (statistic, config)
-    run_stages = stages if config["global_search"] else [own]
-    skipped: list[str] = []
-    raced_out = 0  # spread starts dropped in the race on the coarsest level
-
-    def search_stages(spread: list[F64], plain_starts: bool, label: str) -> None:
-        """Every global stage from the spread starts (raced) and, with ``plain_starts``,
-        from the guess, the best candidate so far and the random restarts; updates
-        ``best``, ``candidates``, ``evals``, ``raced_out``."""
-        nonlocal best, evals, raced_out
-        # The spread starts go to every stage: on KITTI the edge stage's candidate from one
-        # of them won, on the simulated garage (whose textures mislead the edge score) the
-        # own stage's.
-        n_runs = sum(
-            (1 + (k > 0) + (restarts if st == statistic else coarse_restarts)
-             if plain_starts else 0) + len(spread)
-            for k, (st, _) in enumerate(run_stages)
-        )
-        # Later stages' starts depend on earlier results: step the bar by hand.
-        bar_it = iter(progress(range(n_runs), label, total=n_runs))
-        for k, (global_stat, global_cfg) in enumerate(run_stages):
-            n_random = restarts if global_stat == statistic else coarse_restarts
-            n_plain = 1 + (k > 0) + n_random if plain_starts else 0
-            blurs = [float(b) for b in global_cfg["blur_levels_px"]] or [0.0]
-            if global_stat != statistic and len(run_stages) > 1:
-                # An extra start, not the objective: data the other score cannot use (no
-                # depth edges near the images) skips it, and the diagnostics say so.
-                try:
-                    raw_cost_at(blurs[0], T_start, global_stat, global_cfg, coarse=True)
-                except InsufficientDataError as exc:
-                    if plain_starts:
-                        skipped.append(f"{global_stat} stage skipped: {exc}")
-                    for _ in range(n_plain + len(spread)):
-                        next(bar_it, None)
-                    continue
-            stage_starts = []
-            if plain_starts:
-                stage_starts = [T_start]
-                if k > 0 and best is not None:
-                    stage_starts.append(best[1])
-                stage_starts += [random_start() for _ in range(n_random)]
-            step0 = float(global_cfg["global_step_cm"])
-            # (pose, chart coordinates on the coarsest level or None, start step there) of
-            # each start this stage searches
-            queue: list[tuple[F64, F64 | None, float]] = [
-                (Tc, None, step0) for Tc in stage_starts
-            ]
-            n_dropped = 0
-            race = bool(spread) and bool(config["global_search"]) and step0 >= RACE_STEP
-            if race:
-                # Race the spread starts: each searches the coarsest level down to steps of
-                # RACE_STEP, and only the SPREAD_KEEP best of them go on from where they
-                # stopped (the compass search's state is its point and step, so a kept
-                # start follows the same path as without the race). Most end on the flanks
-                # of false peaks that already score well below the true one there.
-                raced = []
-                for Tc in spread:
-                    next(bar_it, None)
-                    cost = cost_at(blurs[0], Tc, global_stat, global_cfg, coarse=True)
-                    chart = PoseChart(Tc)
-                    r = compass_search(cost, chart, start_step=step0, min_step=RACE_STEP)
-                    evals += r.evaluations
-                    raced.append((float(r.value), Tc, r.s))
-                stopped = step0
-                while stopped >= RACE_STEP:  # the step at which the race's searches stopped
-                    stopped *= 0.5
-                order = sorted(range(len(raced)), key=lambda i: -raced[i][0])[:SPREAD_KEEP]
-                queue += [(raced[i][1], raced[i][2], stopped) for i in sorted(order)]
-                n_dropped = len(raced) - len(order)
-            else:
-                queue += [(Tc, None, step0) for Tc in spread]
-            for n_queued, (Tc, s0, step) in enumerate(queue):
-                if n_queued < len(stage_starts) or not race:
-                    next(bar_it, None)  # a raced start stepped the bar in the race
-                if config["global_search"]:
-                    for level, blur in enumerate(blurs):
-                        cost = cost_at(blur, Tc, global_stat, global_cfg, coarse=True)
-                        chart = PoseChart(Tc)
-                        r = compass_search(cost, chart, s0=s0 if level == 0 else None,
-                                           start_step=step, min_step=0.5)
-                        evals += r.evaluations
-                        Tc = chart.transform(r.s)
-                        step = max((step0 if level == 0 else step) / 2.0, 2.0)
-                    if global_stat != statistic:
-                        best_v = None if best is None else best[0]
-                        Tc, n_ev = _polish(cost_at(levels[-1], Tc), Tc, best_v)
-                        evals += n_ev
-                final_cost = cost_at(levels[-1], Tc)
-                v = float(final_cost(Tc[None])[0])
-                candidates.append({"stage": global_stat, "score": v})
-                if best is None or v > best[0]:
-                    best = (v, Tc)
-            raced_out += n_dropped
-        next(bar_it, None)  # let the bar finish
-
-    search_stages(spread, True, f"{statistic} search")
+    glob = GlobalStage(costs, global_stages(statistic, config), levels, restarts,
+                       coarse_restarts, bool(config["global_search"]), seed)
+    spread = (glob.box_starts(unc) if unc is not None and config["global_search"] else [])
+    glob.search(spread, True, f"{statistic} search")
     rough: dict[str, Any] | None = None
     if wants_check and not auto:
         rough = {"rough": False,
                  "skipped": f"{len(obs.frames)} frames (runs on more than {FEW_FRAMES})"}
-    if auto and best is not None:
-        # rough_guess_check: the rotation grid of a tape-measure box (ROUGH_GUESS_BOX),
-        # scored as a stated box's grid is (the statistic's coarsest level, at the guess's
-        # translation), against the plain search's best candidate on the same cost. If a
-        # grid point scores higher, that candidate is not the coarse peak it should be
-        # (from a guess 11-14 deg off on KITTI it was a false peak; a right one outscores
-        # every grid point, which misses a sharp peak by up to 1.7 deg per axis), and the
-        # stated box's extra starts are searched too.
-        box_m, box_rad = box_bounds(ROUGH_GUESS_BOX, max_m, max_rad)
-        check_cost = _bounded(raw_cost_at(levels[0], T_start, coarse=True), T_start, box_m,
-                              box_rad)
-        grid = rotation_grid(ROUGH_GUESS_BOX)
-        scores = chart0.evaluate(check_cost, np.vstack([grid, chart0.coords(best[1])]))
-        evals += scores.shape[0]
-        grid_scores, found = scores[:-1], float(scores[-1])
-        finite = grid_scores[np.isfinite(grid_scores)]
-        top = float(finite.max()) if finite.size else float("-inf")
-        is_rough = top > found
-        rough = {"rough": bool(is_rough),
-                 "grid_best": round(top, 6) if np.isfinite(top) else None,
-                 "search_best": round(found, 6) if np.isfinite(found) else None}
-        if finite.size:
-            # the best grid rotation's angle from the guess (1 unit = 0.1 deg)
-            g_best = grid[int(np.argmax(grid_scores))]
-            rough["best_grid_rotation_deg"] = round(float(np.linalg.norm(g_best[3:])) / 10, 2)
-        if is_rough:
-            max_m, max_rad = box_m, box_rad
-            search_stages(spread_starts(ROUGH_GUESS_BOX, grid, grid_scores), False,
-                          f"{statistic} search (rough guess)")
-    assert best is not None
-    T = T_global = best[1]
+    if auto and glob.best is not None:
+        rough = glob.rough_guess_check(f"{statistic} search (rough guess)")
+    assert glob.best is not None
+    T = T_global = glob.best[1]
     if readout > 0.0:
         pairs = pairs.with_rolling_shutter(readout, T)
-        cost_cache.clear()
+        costs.use_pairs(pairs)
 
     # Local stage on the finest level.
-    raw_cost = raw_cost_at(levels[-1], T)
-    cost = _bounded(raw_cost, T_start, max_m, max_rad)
+    raw_cost = costs.raw(levels[-1], T)
+    cost = costs.bound(raw_cost)
     T = local.ascend(cost, T, raw_cost)
 
     def refine(c: HistogramCost, T0: F64) -> tuple[F64, float, int]:
         # a timing profile's pose search: the final search's compass steps, from a
         # neighbouring value's pose
         ch = PoseChart(T0)
-        r = compass_search(_bounded(c, T_start, max_m, max_rad), ch, start_step=1.0,
+        r = compass_search(costs.bound(c), ch, start_step=1.0,
                            min_step=max(final_step, 0.02))
         return ch.transform(r.s), float(r.value), r.evaluations
 
@@ -717,7 +459,7 @@ def calibrate_scan_image(
     # below).
     timing_fit = clock if clock is not None else readout_fit
     if timing_fit is not None:
-        T, cost = timing_fit.T, _bounded(timing_fit.cost, T_start, max_m, max_rad)
+        T, cost = timing_fit.T, costs.bound(timing_fit.cost)
     if readout > 0.0:
         # The rows were taken at the global stage's result; at the estimate (and its clock
         # offset) they moved a little. Take them there and polish with the final search's
@@ -733,8 +475,8 @@ def calibrate_scan_image(
             pairs = at.with_rolling_shutter(readout, T_rows)
             if clock is not None:
                 pairs = dataclasses.replace(pairs, pair_motion=None)
-            cost_cache.clear()
-            raw_cost = raw_cost_at(levels[-1], T_rows)
+            costs.use_pairs(pairs)
+            raw_cost = costs.raw(levels[-1], T_rows)
             at_offset: HistogramCost | EdgeCost = raw_cost
             if clock is not None or readout_fit is not None:
                 assert isinstance(raw_cost, HistogramCost)
@@ -742,7 +484,7 @@ def calibrate_scan_image(
             if clock is not None:
                 assert isinstance(raw_cost, HistogramCost)
                 at_offset = raw_cost.with_clock_offset(clock.value_s)
-            cost = _bounded(at_offset, T_start, max_m, max_rad)
+            cost = costs.bound(at_offset)
             if local_first:
                 T = local.ascend(cost, T_global, at_offset)
             elif final_step > 0 and config["optimizer"] != "none":
@@ -827,7 +569,7 @@ def calibrate_scan_image(
         "cost": value,
         "statistic": statistic,
         "iterations": int(local.iterations),
-        "evaluations": int(evals + local.evaluations),
+        "evaluations": int(evals + glob.evaluations + local.evaluations),
         "converged": bool(local.converged),
         "pairs": int(pairs.n_pairs),
         "points": int(raw_cost.n_points),
@@ -839,9 +581,9 @@ def calibrate_scan_image(
         **({"blur_levels_px": levels} if sparse else {}),
         # Each global-stage candidate: the stage's statistic and this statistic's score there.
         "global_candidates": [
-            {"stage": c["stage"], "score": round(c["score"], 6)} for c in candidates
+            {"stage": c["stage"], "score": round(c["score"], 6)} for c in glob.candidates
         ],
-        "global_stages_skipped": skipped,
+        "global_stages_skipped": glob.skipped,
         # whether the final search scans the ridge (option ridge_scan, auto: clouds
         # without laser lines; histogram statistics with information_polish)
         "ridge_scan": bool(ridge),
@@ -854,13 +596,14 @@ def calibrate_scan_image(
         # from the default box's top), so that the default box's fit was taken
         "peak_fit_fallbacks": local.peak_fallbacks,
         # init_uncertainty's extra starts dropped in the race (all but SPREAD_KEEP a stage)
-        "spread_starts_dropped": raced_out,
+        "spread_starts_dropped": glob.raced_out,
         # rough_guess_check: whether a grid rotation outscored the plain search's result
         # (then init_uncertainty [20, 10]'s extra starts were searched too), both scores
         **({"rough_guess_check": rough} if rough is not None else {}),
         # the region around the start the searches stay in (max_offset_m / _deg, widened
         # to a stated init_uncertainty's box)
-        "search_bounds_cm_deg": [round(max_m * 100.0, 1), round(float(np.degrees(max_rad)), 2)],
+        "search_bounds_cm_deg": [round(costs.max_m * 100.0, 1),
+                                 round(float(np.degrees(costs.max_rad)), 2)],
         "seconds": round(time.perf_counter() - t0, 3),
         "covariance": "CRLB (seed 002 eq. 14) times the effective-sample-size factor of "
         f"correlated votes (score scatter over {block_px:g} px image blocks)"

@@ -3,10 +3,10 @@ seed 002 eq. 10–11, or Nelder–Mead, seed 001) and the final search after it 
 search with sub-unit steps, along the Fisher information's principal axes, the ridge scan,
 and the top of a quadratic fitted about the end (docs/targetless.md, "The fitted peak").
 
-Every search here runs on a bounded cost (``c``, the method's ``_bounded``) and, where it
-needs the statistic's model, on the raw cost ``raw`` that ``c`` bounds. Poses are
-``T_rig_lidar`` (4, 4); chart units are :class:`~camlidar.optim.pose_search.PoseChart`'s
-(1 cm / 0.1 deg).
+Every search here runs on a bounded cost ``c``
+(:func:`~camlidar.methods.targetless_costs.bounded_cost`) and, where it needs the
+statistic's model, on the raw cost ``raw`` that ``c`` bounds. Poses are ``T_rig_lidar``
+(4, 4); chart units are :class:`~camlidar.optim.pose_search.PoseChart`'s (1 cm / 0.1 deg).
 """
 
 from __future__ import annotations
