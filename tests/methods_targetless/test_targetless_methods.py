@@ -59,7 +59,7 @@ def test_multi_start_changes_nothing_when_the_own_candidate_wins(garage) -> None
     assert np.array_equal(own.primary.T, both.primary.T)
 
 
-def test_coarse_statistic_option_lists_theglobal_stages() -> None:
+def test_coarse_statistic_option_lists_the_global_stages() -> None:
     from camlidar.methods.targetless_options import default_config
     from camlidar.methods.targetless_starts import global_stages
 
@@ -148,6 +148,26 @@ def test_typed_errors(garage) -> None:  # type: ignore[no-untyped-def]
     behind = type(obs)(obs.cameras, obs.T_cam_rig, tuple(frames), obs.lidar_frame, obs.nominal)
     with pytest.raises(InsufficientDataError, match="no lidar point"):
         m.calibrate(behind, resolve_config(m, {"fov_margin_deg": 0.0}), None)
+
+
+def test_edge_on_clouds_without_reflectivity_reports_no_covariance_and_why(garage) -> None:  # type: ignore[no-untyped-def]
+    """The CRLB is the reflectivity-grey histogram model's: without reflectivity there is
+    none, and the result says why instead of a covariance of nothing."""
+    import dataclasses
+
+    obs = garage.observations
+    bare = dataclasses.replace(obs, frames=tuple(
+        dataclasses.replace(fr, cloud=dataclasses.replace(fr.cloud, intensity=None))
+        for fr in obs.frames))
+    m = get_method("edge")
+    res = m.calibrate(bare, resolve_config(m, {"restarts": 0}), None)
+    assert res.primary.covariance is None
+    assert res.diagnostics["covariance"].startswith("none: the clouds carry no reflectivity")
+    assert "sigma_mm" not in res.diagnostics
+    # with reflectivity the same method reports the model's covariance
+    with_refl = m.calibrate(obs, resolve_config(m, {"restarts": 0}), None)
+    assert with_refl.primary.covariance is not None
+    assert np.all(np.linalg.eigvalsh(with_refl.primary.covariance) > 0)
 
 
 def test_no_depth_edges_skips_the_edge_start_and_says_so(garage, monkeypatch) -> None:  # type: ignore[no-untyped-def]

@@ -74,7 +74,6 @@ from camlidar.data.result import CalibrationResult
 from camlidar.data.rolling_shutter import readout_option
 from camlidar.data.scan_image import MOTION_SOURCES, ScanImageObservations
 from camlidar.errors import (
-    DegenerateConfigurationError,
     InputFormatError,
     InsufficientDataError,
 )
@@ -82,10 +81,10 @@ from camlidar.geometry import se3
 from camlidar.methods.registry import CalibrateFn, Method, check_ranges, option_int, register
 from camlidar.methods.targetless_clock import (
     check_motion_spread,
-    clock_offset_covariance,
     fit_clock_offset,
 )
 from camlidar.methods.targetless_costs import RunCosts, make_cost
+from camlidar.methods.targetless_covariance import ModelCovariance, model_covariance
 from camlidar.methods.targetless_global import GlobalStage
 from camlidar.methods.targetless_guidance import FEW_FRAMES, guidance_lines, jackknife_frames
 from camlidar.methods.targetless_local import LocalStage
@@ -108,18 +107,12 @@ from camlidar.methods.targetless_readout import (
     fit_readout,
     fit_readout_and_offset,
     readout_bound_option,
-    readout_covariance,
 )
 from camlidar.methods.targetless_starts import (
     box_bounds,
     global_stages,
 )
 from camlidar.optim.compass_search import compass_search
-from camlidar.optim.crlb import (
-    block_inflation,
-    crlb_covariance,
-    score_table,
-)
 from camlidar.optim.pose_search import PoseChart
 
 __all__ = [
@@ -200,24 +193,6 @@ def _start(obs: ScanImageObservations, initial: CalibrationResult | None) -> tup
         "no initial guess: give --init (a result file with T_cam_lidar, within about "
         "20 cm / 10 deg) or data that ships a nominal extrinsic"
     )
-
-
-def _covariance(cost: HistogramCost, T: F64, block_px: float) -> tuple[F64, F64, float]:
-    """(reported covariance, CRLB of independent votes, inflation ``tau``) at ``T``.
-
-    The CRLB is seed 002's (eq. 12-14); the reported covariance is ``tau`` times it, with
-    ``tau`` the effective-sample-size factor of the votes' spatial correlation
-    (:func:`camlidar.optim.crlb.block_inflation`, ``block_px`` image tiles).
-    """
-    chart = PoseChart(T)
-    p, score, n = score_table(cost.pdfs, chart, h=1.0)
-    flat = score.reshape(6, -1)
-    info = n * (flat * p.reshape(-1)[None]) @ flat.T
-    info = 0.5 * (info + info.T)
-    crlb = crlb_covariance(info)
-    xb, yb, blocks = cost.point_votes(T, block_px)
-    tau = max(block_inflation(info, score[:, xb, yb].T, blocks), 1.0)
-    return tau * crlb, crlb, tau
 
 
 # Laser lines more than this many pixels apart in the images get coarser blur levels first,
@@ -366,8 +341,6 @@ def calibrate_scan_image(
                 "reflectivity is constant over all points: MI/chi2/NID have nothing to match; "
                 "use the 'edge' method"
             )
-    evals = 0  # the timing fits' evaluations (the stages count their own)
-
     max_m = float(config["max_offset_m"])
     max_rad = float(np.radians(float(config["max_offset_deg"])))
     information_polish = bool_option(config, "information_polish")
@@ -426,6 +399,7 @@ def calibrate_scan_image(
                            min_step=max(final_step, 0.02))
         return ch.transform(r.s), float(r.value), r.evaluations
 
+    timing_evals = 0  # the timing profiles' evaluations (the stages count their own)
     clock: ProfileFit | None = None
     if estimate_clock:
         assert isinstance(raw_cost, HistogramCost)
@@ -435,7 +409,7 @@ def calibrate_scan_image(
         # 50 ms bound for a 20 ms offset and a 30 ms readout)
         clock = fit_clock_offset(raw_cost, T, float(clock_bound), refine,
                                  readout_bound if estimate_readout else 0.0)
-        evals += clock.evaluations
+        timing_evals += clock.evaluations
         T = clock.T
     readout_fit: ProfileFit | None = None
     if estimate_readout:
@@ -450,8 +424,8 @@ def calibrate_scan_image(
             readout_fit, clock = fit_readout_and_offset(
                 raw_cost, T, readout_bound, refine, clock.value_s,
                 pivot if np.isfinite(pivot) else 0.5, float(clock_bound))
-            evals += clock.evaluations
-        evals += readout_fit.evaluations
+            timing_evals += clock.evaluations
+        timing_evals += readout_fit.evaluations
         readout = readout_fit.value_s
     # The fit the result goes on from: the offset's when there is one (with a readout, the
     # last of the alternating fits), else the readout's. Its pose and cost are what the
@@ -501,44 +475,12 @@ def calibrate_scan_image(
             "no lidar point projects into any image at the estimate: the cameras and the "
             "lidar do not overlap at this extrinsic"
         )
-    # Covariance: CRLB of the reflectivity-grey histogram model (also for 'edge' when the
-    # clouds have reflectivity: it states what the data can observe).
-    cov = None
-    crlb: F64 | None = None
-    inflation = float("nan")
-    clock_sigma = clock_sigma0 = readout_sigma = readout_sigma0 = float("nan")
-    crlb_note = ""
     block_px = float(config.get("covariance_block_px", 64.0))
-    if config["covariance"]:
-        try:
-            hc = (
-                raw_cost
-                if isinstance(raw_cost, HistogramCost)
-                else HistogramCost(
-                    pairs,
-                    "mi",
-                    bins=int(config["bins"]),
-                    smoothing=bool(config["smoothing"]),
-                    soft=bool(config["soft_binning"]),
-                    blur_px=levels[-1],
-                    contrast_px=float(config.get("contrast_px", 0.0)),
-                )
-            )
-            if readout_fit is not None:
-                cov, crlb, inflation, sig_t, sig_t0 = readout_covariance(
-                    hc, T, readout, None if clock is None else clock.value_s, block_px)
-                readout_sigma, readout_sigma0 = float(sig_t[-1]), float(sig_t0[-1])
-                if clock is not None:
-                    clock_sigma, clock_sigma0 = float(sig_t[0]), float(sig_t0[0])
-            elif clock is None:
-                cov, crlb, inflation = _covariance(hc, T, block_px)
-            else:
-                cov, crlb, inflation, clock_sigma, clock_sigma0 = clock_offset_covariance(
-                    hc, T, clock.value_s, block_px)
-        except DegenerateConfigurationError as exc:
-            crlb_note = str(exc)
-        except InsufficientDataError as exc:
-            crlb_note = str(exc)
+    model = (model_covariance(raw_cost, pairs, config, levels[-1], T, readout,
+                              readout_fit is not None,
+                              None if clock is None else clock.value_s, block_px)
+             if config["covariance"] else ModelCovariance())
+    cov, crlb = model.cov, model.crlb
     jk: dict[str, Any] | None = None
     if frame_jackknife:
         sub_cfg = {**config, "frame_jackknife": False, "covariance": False, "frames": ""}
@@ -569,7 +511,7 @@ def calibrate_scan_image(
         "cost": value,
         "statistic": statistic,
         "iterations": int(local.iterations),
-        "evaluations": int(evals + glob.evaluations + local.evaluations),
+        "evaluations": int(glob.evaluations + local.evaluations + timing_evals),
         "converged": bool(local.converged),
         "pairs": int(pairs.n_pairs),
         "points": int(raw_cost.n_points),
@@ -613,7 +555,7 @@ def calibrate_scan_image(
            + ") information" if clock is not None or readout_fit is not None else "")
         + (" plus the frame jackknife's covariance" if jk is not None else "")
         if cov is not None
-        else f"none: {crlb_note or 'disabled'}",
+        else f"none: {model.note or 'disabled'}",
     }
     if jk is not None:
         diag["frame_jackknife"] = jk
@@ -624,12 +566,13 @@ def calibrate_scan_image(
     if readout_fit is not None:
         diag["rolling_shutter_estimated"] = True
         # the profile at the clock offset of targetless_readout's docstring
-        diag.update(_timing_diagnostics("rolling_shutter", readout_fit, readout_sigma,
-                                        readout_sigma0, jk))
+        diag.update(_timing_diagnostics("rolling_shutter", readout_fit, model.readout_sigma,
+                                        model.readout_sigma0, jk))
     if clock is not None and motion_spread is not None:
         # camera stamp + offset = the lidar clock's time of the image
         diag["clock_offset_ms"] = round(1000.0 * clock.value_s, 3)
-        diag.update(_timing_diagnostics("clock_offset", clock, clock_sigma, clock_sigma0, jk))
+        diag.update(_timing_diagnostics("clock_offset", clock, model.clock_sigma,
+                                        model.clock_sigma0, jk))
         diag["motion_spread"] = {"speed_m_s": round(motion_spread[0], 3),
                                  "turn_rate_deg_s": round(float(np.degrees(motion_spread[1])),
                                                           3)}
@@ -652,7 +595,7 @@ def calibrate_scan_image(
         diag["sigma_deg"] = [round(float(np.degrees(v)), 4) for v in sig[3:]]
         diag["crlb_sigma_mm"] = [round(float(v) * 1000, 3) for v in sig0[:3]]
         diag["crlb_sigma_deg"] = [round(float(np.degrees(v)), 4) for v in sig0[3:]]
-        diag["covariance_inflation"] = round(inflation, 2)
+        diag["covariance_inflation"] = round(model.inflation, 2)
     return CalibrationResult(method, tuple(extr), diag, dict(config))
 
 
