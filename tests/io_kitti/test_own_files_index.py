@@ -36,6 +36,10 @@ CAMERA_DELAY = 0.012  # each image stamped 12 ms after its sweep
     ("1700000000123456.png", 1700000000.123456, True),
     ("1700000000123456789.jpg", 1700000000.123456789, True),
     ("1700000000.bin", 1700000000.0, True),
+    # ROS's sec and nanosec as two integers, the nanoseconds zero-padded
+    ("1700000000_123456789.png", 1700000000.123456789, True),
+    ("lidar-1700000000-000000500.pcd", 1700000000.0000005, True),
+    ("1700000000_000000000_left.png", 1700000000.0, True),
     ("000123.pcd", 123.0, False),
     ("left_0042.png", 42.0, False),
 ])
@@ -48,10 +52,29 @@ def test_stamps_from_file_names(name: str, value: float, is_time: bool) -> None:
 @pytest.mark.parametrize(("name", "match"), [
     ("cloud.pcd", "holds no number"),
     ("17000000001.pcd", "11 digits: not a frame number"),
+    # unpadded nanoseconds and padded microseconds look alike
+    ("1700000000_5000.png", r"write the nanoseconds with all 9 digits \(1700000000_000005000"),
 ])
 def test_names_without_a_usable_number_are_refused(name: str, match: str) -> None:
     with pytest.raises(InputFormatError, match=match):
         stamp_from_name(name)
+
+
+def test_sec_nsec_names_pair_across_a_second(tmp_path: Path) -> None:
+    """Names of ROS's (sec, nanosec): an image 10 ms before the next second pairs with the
+    sweep 5 ms after it, and each frame keeps both stamps to the nanosecond's double."""
+    for rel in ("lidar/1700000000_500000000.pcd", "lidar/1700000001_005000000.pcd",
+                "cam0/1700000000_512000000.png", "cam0/1700000000_995000000.png"):
+        (tmp_path / rel).parent.mkdir(exist_ok=True)
+        (tmp_path / rel).touch()
+    found = index_files(tmp_path, "lidar/*.pcd", ["cam0/*.png"], tolerance=0.02)
+    assert found.by_time
+    assert [f["cloud"] for f in found.frames] == ["lidar/1700000000_500000000.pcd",
+                                                   "lidar/1700000001_005000000.pcd"]
+    assert [f["images"] for f in found.frames] == [["cam0/1700000000_512000000.png"],
+                                                    ["cam0/1700000000_995000000.png"]]
+    assert [f["stamp"] for f in found.frames] == [1700000000.5, 1700000001.005]
+    assert [f["image_stamps"] for f in found.frames] == [[1700000000.512], [1700000000.995]]
 
 
 def _camchain(cams: Any, T_cam_rig: Any) -> str:

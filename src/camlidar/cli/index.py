@@ -14,8 +14,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the recording's folder; dataset.yaml is written there")
     p.add_argument("--clouds", required=True, metavar="GLOB",
                    help="glob of the cloud files inside FOLDER, e.g. 'lidar/*.pcd' (.pcd, .ply, "
-                        "KITTI .bin), named by time (1700000000.123456.pcd, ...ns.pcd) or "
-                        "frame number (000123.pcd)")
+                        "KITTI .bin), named by time (1700000000.123456.pcd, ...ns.pcd, "
+                        "1700000000_123456789.pcd) or frame number (000123.pcd)")
     p.add_argument("--images", required=True, nargs="+", metavar="GLOB",
                    help="glob of each camera's images inside FOLDER, camera 0 first")
     p.add_argument("--camera", required=True, metavar="FILE",

@@ -2,10 +2,12 @@
 in their file names (``camlidar index``; README, "Your own files").
 
 Recorders name each file by its time (``1700000000.123456.pcd``, ``1700000000123456789.png``,
-``cloud_1700000000.10.ply``) or by its frame number (``000123.pcd`` beside ``000123.png``).
-:func:`stamp_from_name` reads the last number in a file's stem: a decimal is seconds; an
-integer of 10, 13, 16 or 19 digits is seconds, milliseconds, microseconds or nanoseconds
-since 1970; a shorter integer is a frame number. :func:`index_files` pairs camera 0's images
+``cloud_1700000000.10.ply``, ``1700000000_123456789.png``) or by its frame number
+(``000123.pcd`` beside ``000123.png``). :func:`stamp_from_name` reads the last number in a
+file's stem: a decimal is seconds; an integer of 10, 13, 16 or 19 digits is seconds,
+milliseconds, microseconds or nanoseconds since 1970; a shorter integer is a frame number;
+seconds and nanoseconds written as two integers (ROS's ``sec`` and ``nanosec``, the second
+with its 9 digits) are the time they make. :func:`index_files` pairs camera 0's images
 with the clouds one to one, nearest stamp first within a tolerance
 (:func:`~camlidar.data.time_sync.pair_stamps`, as a bag's messages are paired), each further
 camera's images with camera 0's, and frame numbers by equality; and returns the document
@@ -31,6 +33,9 @@ from camlidar.io.cloud_file import CLOUD_SUFFIXES
 __all__ = ["FileIndex", "index_files", "stamp_from_name"]
 
 _NUMBER = re.compile(r"\d+(?:\.\d+)?")
+# ROS's (sec, nanosec) as the last two integers of a name, 1700000000_123456789: seconds of a
+# stamp since 1970, one separator, then the nanoseconds (9 digits when zero-padded)
+_SEC_NSEC = re.compile(r"(?<![\d.])(\d{10})[_-](\d{1,9})(?=\D*$)")
 # digits of an integer stamp since 1970 (2001-2286) -> units per second
 _EPOCH_UNITS = {10: 1, 13: 10**3, 16: 10**6, 19: 10**9}
 # a frame number has at most this many digits (a stamp in seconds has 10)
@@ -41,7 +46,20 @@ def stamp_from_name(path: str | Path) -> tuple[float, bool]:
     """``(value, is_time)`` from the last number in the file's stem: seconds when
     ``is_time``, else a frame number. Raises InputFormatError for a stem without a number or
     an integer whose length is no known unit."""
-    found = _NUMBER.findall(Path(path).stem)
+    stem = Path(path).stem
+    sec_nsec = _SEC_NSEC.search(stem)
+    if sec_nsec is not None:
+        sec, nsec = sec_nsec.groups()
+        if len(nsec) != 9:
+            # unpadded nanoseconds (5000 ns written 5000) and padded ms / us read alike
+            raise InputFormatError(
+                f"{path}: {sec}{stem[sec_nsec.start(2) - 1]}{nsec}: seconds and "
+                f"{len(nsec)} digits: write the nanoseconds with all 9 digits "
+                f"({sec}_{int(nsec):09d} for {nsec} ns) or the time as a decimal "
+                f"({sec}.{nsec} for that fraction of a second)")
+        # int / int is correctly rounded: the double nearest the decimal stamp
+        return (int(sec) * 10**9 + int(nsec)) / 10**9, True
+    found = _NUMBER.findall(stem)
     if not found:
         raise InputFormatError(f"{path}: the file name holds no number to pair it by (name "
                                "files by their time, 1700000000.123456.pcd, or frame number)")
