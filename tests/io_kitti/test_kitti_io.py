@@ -184,6 +184,19 @@ def test_index_options() -> None:
     assert select_frames({"frames": "3,1,5"}, 10) == [3, 1, 5]
     with pytest.raises(InputFormatError, match=r"frame\(s\) 1, 3 selected more than once"):
         select_frames({"frames": "3,1,3,1,2"}, 10)
+    # a range to the end, from the end, or to exactly the last frame is what it says ...
+    assert parse_index_list("7:", 10, "frames") == [7, 8, 9]
+    assert parse_index_list("-2:", 10, "frames") == [8, 9]
+    assert parse_index_list("0:10:4", 10, "frames") == [0, 4, 8]
+    # ... one past the data is refused, not cut short to fewer frames than asked for
+    with pytest.raises(InputFormatError, match=r"0:50 reaches past the last of 10 \(0..9"):
+        parse_index_list("0:50", 10, "frames")
+    with pytest.raises(InputFormatError, match="10: starts after the last of 10"):
+        parse_index_list("10:", 10, "frames")
+    with pytest.raises(InputFormatError, match="cameras: 0:5 reaches past the last of 4"):
+        parse_index_list("0:5", 4, "cameras")
+    with pytest.raises(InputFormatError, match="selects no frame"):
+        select_frames({"frames": "5:3"}, 10)
 
 
 def test_bad_options(shared_data: Path) -> None:

@@ -43,12 +43,23 @@ def parse_index_list(value: Any, n: int, what: str) -> list[int]:
             parts = [int(v) if v else None for v in s.split(":")]
             if len(parts) > 3:
                 raise ValueError
-            return list(range(n))[slice(*parts)]
-        return [int(v) for v in s.split(",") if v.strip()]
+        else:
+            return [int(v) for v in s.split(",") if v.strip()]
     except ValueError:
         raise InputFormatError(
             f"option {what}: {value!r} is not 'a:b', 'a:b:step' or 'i,j,k'"
         ) from None
+    # A range past the end is a count the data does not have, not "to the end" (that is
+    # 'a:'): cut short silently, it would calibrate on fewer frames than asked for.
+    start, stop = parts[0], parts[1]
+    for end in (start, stop):
+        if end is not None and end > n:
+            raise InputFormatError(
+                f"option {what}: {s} reaches past the last of {n} (0..{n - 1}; 'a:' runs to "
+                "the end)")
+    if start is not None and start == n:
+        raise InputFormatError(f"option {what}: {s} starts after the last of {n} (0..{n - 1})")
+    return list(range(n))[slice(*parts)]
 
 
 def select_frames(options: Mapping[str, Any], n: int,

@@ -229,7 +229,8 @@ def selected_frames(obs: ScanImageObservations,
     """The frames option ``config["frames"]`` applied to ``obs`` (all frames when empty)."""
     if not config["frames"]:
         return obs
-    from camlidar.io.kitti import parse_index_list  # the same 'a:b' / 'i,j' syntax as readers
+    # the same 'a:b' / 'i,j' syntax as the readers' option
+    from camlidar.io.frame_selection import parse_index_list
 
     return obs.subset(frames=parse_index_list(config["frames"], len(obs.frames), "frames"))
 
