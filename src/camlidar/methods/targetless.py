@@ -17,10 +17,18 @@ Pipeline, all on ``T_rig_lidar`` (rig = first camera):
    result and, if a grid rotation scores higher, searches those extra starts too; the
    candidate the method's
    statistic scores best goes on (multi-start, chosen by the objective), and no histogram
-   candidate with under ``min_overlap`` of the guess's votes can win;
-3. local stage: Barzilai–Borwein ascent (seed 002 eq. 10–11) or Nelder–Mead (seed 001);
+   candidate with under ``min_overlap`` of the guess's votes can win
+   (:mod:`~camlidar.methods.targetless_global`, its starts
+   :mod:`~camlidar.methods.targetless_starts`, its costs
+   :mod:`~camlidar.methods.targetless_costs`);
+3. local stage: Barzilai–Borwein ascent (seed 002 eq. 10–11) or Nelder–Mead (seed 001),
+   then the final search (:mod:`~camlidar.methods.targetless_local`);
 4. covariance: the CRLB (seed 002 eq. 12–14) of the histogram model at the estimate, times
-   the effective-sample-size factor of the votes' spatial correlation.
+   the effective-sample-size factor of the votes' spatial correlation
+   (:mod:`~camlidar.methods.targetless_covariance`), and with ``frame_jackknife`` the
+   frames' spread (:mod:`~camlidar.methods.targetless_guidance`).
+
+The options, their defaults and ranges are in :mod:`~camlidar.methods.targetless_options`.
 
 With ``estimate_clock_offset`` (histogram statistics; data that carry the lidar's velocity at
 each image) a camera–lidar clock offset is estimated after the local stage, as the peak of
@@ -127,7 +135,6 @@ __all__ = [
 ]
 
 F64 = NDArray[np.float64]
-
 
 
 def reflectivity_contrast_observations(
