@@ -197,6 +197,8 @@ def test_index_options() -> None:
         parse_index_list("0:5", 4, "cameras")
     with pytest.raises(InputFormatError, match="selects no frame"):
         select_frames({"frames": "5:3"}, 10)
+    with pytest.raises(InputFormatError, match="0:6:0: a step of 0"):
+        parse_index_list("0:6:0", 10, "frames")
 
 
 def test_bad_options(shared_data: Path) -> None:

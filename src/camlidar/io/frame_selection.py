@@ -59,6 +59,8 @@ def parse_index_list(value: Any, n: int, what: str) -> list[int]:
                 "the end)")
     if start is not None and start == n:
         raise InputFormatError(f"option {what}: {s} starts after the last of {n} (0..{n - 1})")
+    if len(parts) == 3 and parts[2] == 0:
+        raise InputFormatError(f"option {what}: {s}: a step of 0")
     return list(range(n))[slice(*parts)]
 
 
