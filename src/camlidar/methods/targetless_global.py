@@ -59,7 +59,8 @@ class GlobalStage:
     stage with a wider basin then also gets to widen that one's); a stated
     ``init_uncertainty`` adds the ``global_spread`` turns and the best separate points of a
     ``rotation_grid`` (:meth:`box_starts`). With ``search`` false (option ``global_search``)
-    the start alone is scored.
+    only the own stage's starts are scored, not searched. ``levels`` are the run's blur
+    levels in px, coarsest first; every candidate is scored at the last.
 
     Attributes:
         best: (score, pose) of the best candidate so far, or None.
