@@ -8,12 +8,13 @@ import cv2
 import numpy as np
 import pytest
 import yaml
+from own_files_support import ros_camera_info, stereo_camera_infos
 
 from camlidar.data.sensors import PointCloud
 from camlidar.errors import InputFormatError
 from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera, camera_to_dict
-from camlidar.io.camera_file import read_camera_file
+from camlidar.io.camera_file import read_camera_file, stereo_rig_from_ros
 from camlidar.io.dataset import load_dataset
 from camlidar.io.scan_image_dataset import write_pcd_binary
 
@@ -174,6 +175,64 @@ def test_dataset_cameras_from_files(tmp_path: Path) -> None:
     assert np.array_equal(obs.T_cam_rig[1], T)
     with pytest.raises(InputFormatError, match="holds 2 cameras"):
         load_dataset(_folder(tmp_path, ["camchain.yaml"], [VGA]))
+
+
+# a stereo pair of VGA cameras, each with its own intrinsics and distortion
+_LEFT = PinholeCamera(np.array([[700.0, 0.0, 320.5], [0.0, 701.0, 240.25], [0.0, 0.0, 1.0]]),
+                      np.array([-0.2, 0.05, 0.001, -0.001, 0.0]), 640, 480, "cam0")
+_RIGHT = PinholeCamera(np.array([[707.0, 0.0, 318.0], [0.0, 702.5, 241.0], [0.0, 0.0, 1.0]]),
+                       np.array([-0.18, 0.04, 0.0, 0.001, 0.0]), 640, 480, "cam1")
+
+
+@pytest.mark.parametrize("t_cm", [(-54.0, 0.3, 0.4), (0.2, -30.0, 1.0)])
+def test_a_stereo_calibration_s_camera_info_files_give_the_rig(
+        tmp_path: Path, t_cm: tuple[float, float, float]) -> None:
+    """The ROS camera_info files of one stereo calibration (rectification and projection as
+    OpenCV's stereoRectify gives them, a horizontal and a vertical pair) say how the cameras
+    sit: T_cam1_cam0 comes back exact, and a dataset of the two files needs no T_cam_rig."""
+    T = se3.make_transform(se3.so3_exp([0.01, np.radians(1.0), -0.005]), np.array(t_cm) / 100)
+    left, right = stereo_camera_infos(_LEFT, _RIGHT, T)
+    (tmp_path / "left.yaml").write_text(left)
+    (tmp_path / "right.yaml").write_text(right)
+    rig = stereo_rig_from_ros([tmp_path / "left.yaml", tmp_path / "right.yaml"])
+    assert rig is not None and np.array_equal(rig[0], np.eye(4))
+    np.testing.assert_allclose(rig[1], T, rtol=0, atol=1e-12)
+    (tmp_path / "ds").mkdir()
+    for name in ("left.yaml", "right.yaml"):
+        (tmp_path / "ds" / name).write_text((tmp_path / name).read_text())
+    obs = load_dataset(_folder(tmp_path, ["left.yaml", "right.yaml"], [VGA, VGA])).observations
+    np.testing.assert_allclose(obs.T_cam_rig[1], T, rtol=0, atol=1e-12)
+    assert np.array_equal(obs.cameras[1].K, _RIGHT.K)  # the raw camera, not the rectified
+
+
+def test_camera_info_files_that_are_no_stereo_set(tmp_path: Path) -> None:
+    T = se3.make_transform(np.eye(3), [-0.54, 0.0, 0.0])
+    left, right = stereo_camera_infos(_LEFT, _RIGHT, T)
+    files = {"left.yaml": left, "right.yaml": right, "plain.yaml": ros_camera_info(_LEFT),
+             "ost.yaml": ROS_OST.format(model="plumb_bob", n=5, coeffs=[0.0] * 5)}
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    paths = {name: tmp_path / name for name in files}
+    # single cameras' files say nothing about a rig: None, and the dataset asks for T_cam_rig
+    assert stereo_rig_from_ros([paths["ost.yaml"], paths["ost.yaml"]]) is None
+    assert stereo_rig_from_ros([paths["plain.yaml"], paths["right.yaml"]]) is None
+    with pytest.raises(InputFormatError, match="give the reference \\(left\\) camera's file first"):
+        stereo_rig_from_ros([paths["right.yaml"], paths["left.yaml"]])
+    doc = yaml.safe_load(right)
+    doc["projection_matrix"]["data"][0] += 1.0  # another rectified focal length
+    (tmp_path / "other.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputFormatError, match="not one rectified stereo set"):
+        stereo_rig_from_ros([paths["left.yaml"], tmp_path / "other.yaml"])
+    doc = yaml.safe_load(right)
+    doc["rectification_matrix"]["data"][0] = 2.0
+    (tmp_path / "bent.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputFormatError, match="rectification_matrix is not a rotation"):
+        stereo_rig_from_ros([paths["left.yaml"], tmp_path / "bent.yaml"])
+    doc = yaml.safe_load(right)
+    doc["projection_matrix"]["data"] = [1.0, 2.0]
+    (tmp_path / "short.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputFormatError, match="'projection_matrix' is not 3x4 finite numbers"):
+        stereo_rig_from_ros([paths["left.yaml"], tmp_path / "short.yaml"])
 
 
 def test_board_scan_camera_from_a_file(tmp_path: Path) -> None:

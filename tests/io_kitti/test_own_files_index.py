@@ -3,13 +3,14 @@ their names (README, "Your own files")."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
-from own_files_support import ros_camera_info
+from own_files_support import ros_camera_info, stereo_camera_infos
 
 from camlidar.cli.main import main
 from camlidar.data.extrinsic import Extrinsic
@@ -175,6 +176,39 @@ def test_frame_numbers_and_a_rig_from_a_camchain(tmp_path: Path) -> None:
         assert all(np.array_equal(a.pixels, b.pixels)
                    for a, b in zip(fr.images, obs.frames[n].images, strict=True))
     np.testing.assert_allclose(back.T_cam_rig[1], obs.T_cam_rig[1], rtol=0, atol=1e-12)
+
+
+def test_a_stereo_rig_from_its_camera_info_files(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The two ROS camera_info files of the rig's stereo calibration instead of a camchain:
+    the rig's transform comes back from their rectification and projection; files that do
+    not say how the cameras sit are refused before anything is written."""
+    rig = simulate_spinning_lidar(0, scene="street", n_scans=2, cameras=2, width=138,
+                                  height=42)
+    obs = rig.observations
+    folder = tmp_path / "stereo"
+    _recording(folder, rig, names="number")
+    left, right = stereo_camera_infos(obs.cameras[0], obs.cameras[1], obs.T_cam_rig[1])
+    (folder / "left.yaml").write_text(left)
+    (folder / "right.yaml").write_text(right)
+    args = ["index", str(folder), "--clouds", "lidar/*.pcd", "--images", "cam0/*.png",
+            "cam1/*.png", "--camera"]
+    assert main([*args, "left.yaml", "right.yaml"]) == 0
+    assert yaml.safe_load((folder / "dataset.yaml").read_text())["cameras"] == [
+        "left.yaml", "right.yaml"]
+    back = load_dataset(folder).observations
+    np.testing.assert_allclose(back.T_cam_rig[1], obs.T_cam_rig[1], rtol=0, atol=1e-12)
+    capsys.readouterr()
+    (folder / "dataset.yaml").unlink()
+    (folder / "plain.yaml").write_text(ros_camera_info(obs.cameras[1]))
+    for files, words in ((["left.yaml", "plain.yaml"], "do not say how the cameras sit"),
+                         (["right.yaml", "left.yaml"], "give the reference \\(left\\) camera"),
+                         (["left.yaml"], "or the ROS camera_info files of one stereo"),
+                         (["left.yaml", "right.yaml", "plain.yaml"], "3 files for 2 image")):
+        assert main([*args, *files]) == 1
+        err = capsys.readouterr().err
+        assert re.search(words, err), err
+        assert not (folder / "dataset.yaml").exists()
 
 
 def test_index_mistakes_are_refused_and_nothing_is_written(

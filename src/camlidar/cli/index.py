@@ -18,9 +18,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "1700000000_123456789.pcd) or frame number (000123.pcd)")
     p.add_argument("--images", required=True, nargs="+", metavar="GLOB",
                    help="glob of each camera's images inside FOLDER, camera 0 first")
-    p.add_argument("--camera", required=True, metavar="FILE",
+    p.add_argument("--camera", required=True, nargs="+", metavar="FILE",
                    help="the camera file, relative to FOLDER or absolute: a ROS camera_info "
-                        "YAML for one camera, a Kalibr camchain for one or several")
+                        "YAML for one camera, a Kalibr camchain for one or several, or the "
+                        "ROS camera_info files of a stereo calibration, camera 0 first")
     p.add_argument("--tolerance", type=float, default=0.05, metavar="S",
                    help="seconds within which an image and a cloud pair up (default 0.05, "
                         "half a 10 Hz sweep)")
@@ -48,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from camlidar.errors import InputFormatError
     from camlidar.io.atomic import write_text_atomic
     from camlidar.io.calibration_file import load_result
-    from camlidar.io.camera_file import read_camera_file
+    from camlidar.io.camera_file import read_camera_file, stereo_rig_from_ros
     from camlidar.io.file_index import index_files
 
     folder = Path(args.folder)
@@ -58,15 +59,27 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not args.force:
         raise InputFormatError(f"{out} exists (--force replaces it)")
     n_cams = len(args.images)
-    # the camera file read now, so that a wrong one fails before anything is written
-    count = len(read_camera_file(folder / args.camera)[0])
-    if count != n_cams:
+    # the camera files read now, so that a wrong one fails before anything is written
+    counts = [len(read_camera_file(folder / f)[0]) for f in args.camera]
+    if len(args.camera) > 1:
+        if len(args.camera) != n_cams or any(c != 1 for c in counts):
+            raise InputFormatError(
+                f"--camera: {len(args.camera)} files for {n_cams} image pattern(s): give one "
+                "camera file per pattern (ROS camera_info files of a stereo calibration) or "
+                "one Kalibr camchain")
+        if stereo_rig_from_ros([folder / f for f in args.camera]) is None:
+            raise InputFormatError(
+                "--camera: these camera_info files do not say how the cameras sit (no "
+                "rectification_matrix and projection_matrix of one stereo calibration); "
+                "give a Kalibr camchain of the rig")
+    elif counts[0] != n_cams:
         raise InputFormatError(
             f"--camera: {n_cams} image pattern(s) need "
             + ("one camera file" if n_cams == 1 else
-               f"one Kalibr camchain of {n_cams} cameras (it says how the cameras sit; "
-               "camera_info files do not)")
-            + f"; {args.camera} holds {count}")
+               f"one Kalibr camchain of {n_cams} cameras, or the ROS camera_info files of "
+               "one stereo calibration, one per camera")
+            + f"; {args.camera[0]} holds {counts[0]}")
+    cameras: str | list[str] = args.camera[0] if len(args.camera) == 1 else list(args.camera)
     board = None if args.board is None else _board(args.board, n_cams, args.init)
     motion = _motion(folder, args.trajectory, args.body_lidar, board is not None)
     nominal = None
@@ -75,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     index = index_files(folder, args.clouds, args.images, args.tolerance)
     doc: dict[str, object] = {"camlidar_dataset": 1}
     if board is None:
-        doc.update(kind="scan-image", cameras=args.camera, nominal=nominal,
+        doc.update(kind="scan-image", cameras=cameras, nominal=nominal,
                    nominal_source=f"--init {args.init}" if args.init else "", **motion,
                    frames=index.frames)
         hint = ("mi", "" if nominal is not None else " --init GUESS.yaml")
@@ -83,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
         # one view per frame: the board stands still, so the image's own stamp is not kept
         views = [{k: f[k] for k in ("label", "stamp", "cloud") if k in f}
                  | {"image": f["images"][0]} for f in index.frames]
-        doc.update(kind="board-scan", camera=args.camera, board=board, views=views)
+        doc.update(kind="board-scan", camera=args.camera[0], board=board, views=views)
         hint = ("checkerboard-3d", "")
     write_text_atomic(out, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     print(index.summary())

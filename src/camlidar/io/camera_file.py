@@ -3,7 +3,10 @@
 * ROS ``camera_info`` YAML (``camera_calibration``'s ``ost.yaml``, ``camera_info_manager``):
   ``image_width``, ``image_height``, ``camera_matrix: {rows, cols, data}``,
   ``distortion_model`` and ``distortion_coefficients: {data}``. The model of the raw
-  (distorted) image, ``K`` and ``D``; the rectified ``projection_matrix`` is not used.
+  (distorted) image, ``K`` and ``D``. The files of a calibrated stereo pair also say how the
+  cameras sit (:func:`stereo_rig_from_ros`): ``rectification_matrix`` turns each camera's
+  frame into the pair's common rectified orientation, and ``projection_matrix`` places the
+  second camera along the baseline (``Tx = -fx' B``).
 * Kalibr camchain (``camchain.yaml``): ``cam0``, ``cam1``, ... each with ``camera_model:
   pinhole``, ``intrinsics: [fu, fv, pu, pv]``, ``distortion_model`` (``radtan``: k1 k2 r1 r2,
   OpenCV's k1 k2 p1 p2; ``equidistant``: k1..k4, OpenCV's fisheye) with
@@ -29,7 +32,7 @@ from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 from camlidar.io.yaml_file import read_yaml
 
-__all__ = ["camera_from_ros", "read_camera_file", "read_one_camera"]
+__all__ = ["camera_from_ros", "read_camera_file", "read_one_camera", "stereo_rig_from_ros"]
 
 F64 = NDArray[np.float64]
 Camera = PinholeCamera | FisheyeCamera
@@ -173,3 +176,75 @@ def _kalibr_camera(d: Any, where: str, frame: str) -> Camera:
 
 def _kalibr_transform(d: Mapping[str, Any], where: str) -> F64:
     return se3.validate_transform(_field(d, "T_cn_cnm1", where), f"{where}: T_cn_cnm1")
+
+
+def _ros_matrix(doc: Mapping[str, Any], key: str, shape: tuple[int, int], where: str
+                ) -> F64 | None:
+    """Field ``key`` of a ROS camera_info (``{rows, cols, data}``) as a ``shape`` array, or
+    None when the file has no such field."""
+    if key not in doc:
+        return None
+    m = doc[key]
+    try:
+        a = np.asarray(m["data"] if isinstance(m, Mapping) else m, dtype=np.float64)
+    except (KeyError, TypeError, ValueError):
+        raise InputFormatError(f"{where}: field {key!r} is not {shape[0]}x{shape[1]} "
+                               "numbers") from None
+    if a.size != shape[0] * shape[1] or not np.all(np.isfinite(a)):
+        raise InputFormatError(f"{where}: field {key!r} is not {shape[0]}x{shape[1]} "
+                               "finite numbers")
+    return a.reshape(shape)
+
+
+def stereo_rig_from_ros(paths: Sequence[str | Path]) -> tuple[F64, ...] | None:
+    """``T_cam_rig`` of the cameras of ROS camera_info files from one stereo calibration
+    (``camera_calibration``'s stereo ``ost.yaml`` files, or a stereo driver's), camera 0 the
+    rig; None when the files carry no stereo geometry (no ``rectification_matrix`` or
+    ``projection_matrix``, or every projection without a translation, as a single camera's).
+
+    ROS's ``R_i`` turns camera i's points into the pair's rectified orientation, and
+    ``P_i = K' [I | t_i]`` with ``t_i`` the rectified camera 0's origin in rectified camera
+    i (``t = (-B, 0, 0)`` for a right camera ``B`` to the right). So
+    ``p_i = R_i^T (R_0 p_0 + t_i)``: ``T_cami_cam0 = [R_i^T R_0 | R_i^T t_i]``.
+    Raises InputFormatError when the files are not one rectified set: camera 0's projection
+    with a translation (files out of turn), projections with different ``K'``, or a
+    rectification that is no rotation.
+    """
+    Rs, Ps = [], []
+    for path in paths:
+        p = Path(path)
+        doc = read_yaml(p, "camera file")
+        where = f"{p}: ROS camera_info"
+        if not isinstance(doc, Mapping) or "camera_matrix" not in doc:
+            return None
+        R = _ros_matrix(doc, "rectification_matrix", (3, 3), where)
+        P = _ros_matrix(doc, "projection_matrix", (3, 4), where)
+        if R is None or P is None:
+            return None
+        if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
+            raise InputFormatError(f"{where}: rectification_matrix is not a rotation")
+        Rs.append(R)
+        Ps.append(P)
+    K0 = Ps[0][:, :3]
+    if not (K0[0, 0] > 0 and K0[1, 1] > 0 and K0[2, 2] == 1.0):
+        raise InputFormatError(f"{paths[0]}: ROS camera_info: projection_matrix has no "
+                               "rectified camera matrix (fx', fy' > 0, last row 0 0 1 t)")
+    t = [np.linalg.solve(K0, P[:, 3]) for P in Ps]
+    if not any(np.any(ti != 0.0) for ti in t):
+        return None  # each file a single camera's: no baseline between them
+    if np.any(t[0] != 0.0):
+        raise InputFormatError(
+            f"{paths[0]}: ROS camera_info: projection_matrix of camera 0 has a translation "
+            f"({Ps[0][0, 3]:g}, {Ps[0][1, 3]:g}): give the reference (left) camera's file first")
+    for path, P in zip(paths[1:], Ps[1:], strict=True):
+        if not np.allclose(P[:, :3], K0, rtol=1e-9, atol=1e-9):
+            raise InputFormatError(
+                f"{path}: ROS camera_info: projection_matrix's camera matrix differs from "
+                f"{paths[0]}'s: not one rectified stereo set")
+    out = [np.eye(4)]
+    for R, ti in zip(Rs[1:], t[1:], strict=True):
+        T = np.eye(4)
+        T[:3, :3] = R.T @ Rs[0]
+        T[:3, 3] = R.T @ ti
+        out.append(T)
+    return tuple(out)

@@ -56,7 +56,7 @@ from camlidar.geometry.camera import (
     camera_to_dict,
 )
 from camlidar.io.atomic import write_atomic
-from camlidar.io.camera_file import read_camera_file, read_one_camera
+from camlidar.io.camera_file import read_camera_file, read_one_camera, stereo_rig_from_ros
 from camlidar.io.cloud_file import read_cloud
 from camlidar.io.dataset import DatasetFormat, bool_option, register_format
 from camlidar.io.frame_selection import frames_note, parse_index_list, select_frames
@@ -126,7 +126,8 @@ def _cameras(fields: Mapping[str, Any], folder: Path
     """The cameras and their ``T_cam_rig``: ``cameras`` is a list of camera dicts or camera
     files (one camera each, ``cam{i}`` by position), or one camera file (a Kalibr camchain
     names its cameras and gives their transforms); ``T_cam_rig`` is needed for several
-    cameras unless a camchain gave it."""
+    cameras unless a camchain gave it or their files are ROS camera_info files of one stereo
+    calibration (:func:`~camlidar.io.camera_file.stereo_rig_from_ros`)."""
     where = f"{folder}/dataset.yaml"
     spec = fields["cameras"]
     from_file: tuple[np.ndarray, ...] | None = None
@@ -153,7 +154,13 @@ def _cameras(fields: Mapping[str, Any], folder: Path
         return cams, from_file
     if len(cams) == 1:
         return cams, (np.eye(4),)
-    raise InputFormatError(f"{where}: missing field 'T_cam_rig' (needed for {len(cams)} cameras)")
+    if isinstance(spec, list) and all(isinstance(c, str) for c in spec):
+        stereo = stereo_rig_from_ros([folder / c for c in spec])
+        if stereo is not None:
+            return cams, stereo
+    raise InputFormatError(
+        f"{where}: missing field 'T_cam_rig' (needed for {len(cams)} cameras; a Kalibr "
+        "camchain or the ROS camera_info files of one stereo calibration give it)")
 
 
 def _write(obs: ScanImageObservations, folder: Path) -> dict[str, Any]:
