@@ -1,4 +1,4 @@
-"""``camlidar index FOLDER --clouds GLOB --images GLOB [GLOB ...] --camera FILE``:
+"""``camlidar index FOLDER --clouds GLOB --images GLOB [GLOB ...] --camera FILE [FILE ...]``:
 write ``FOLDER/dataset.yaml`` over a user's own clouds and images, paired by the stamps in
 their file names (:mod:`camlidar.io.file_index`)."""
 
