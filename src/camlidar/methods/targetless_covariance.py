@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from camlidar.costs.scan_image_cost import EdgeCost, HistogramCost, PreparedPairs
 from camlidar.errors import DegenerateConfigurationError, InsufficientDataError
 from camlidar.methods.targetless_clock import clock_offset_covariance
+from camlidar.methods.targetless_costs import make_cost
 from camlidar.methods.targetless_readout import readout_covariance
 from camlidar.optim.crlb import block_inflation, crlb_covariance, score_table
 from camlidar.optim.pose_search import PoseChart
@@ -79,19 +80,8 @@ def model_covariance(cost: HistogramCost | EdgeCost, pairs: PreparedPairs,
     the joint one with the offset. Data whose information is singular give no covariance
     and a ``note`` saying why."""
     try:
-        hc = (
-            cost
-            if isinstance(cost, HistogramCost)
-            else HistogramCost(
-                pairs,
-                "mi",
-                bins=int(config["bins"]),
-                smoothing=bool(config["smoothing"]),
-                soft=bool(config["soft_binning"]),
-                blur_px=blur_px,
-                contrast_px=float(config.get("contrast_px", 0.0)),
-            )
-        )
+        hc = cost if isinstance(cost, HistogramCost) else make_cost("mi", pairs, config, blur_px)
+        assert isinstance(hc, HistogramCost)
         if readout_estimated:
             cov, crlb, inflation, sig_t, sig_t0 = readout_covariance(
                 hc, T, readout_s, clock_offset_s, block_px)
