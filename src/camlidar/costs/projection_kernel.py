@@ -215,6 +215,24 @@ def _vector_gathers_intrinsic(typingctx: Any) -> Any:
 _vector_gathers = cast("Callable[[], bool]", _vector_gathers_intrinsic)
 
 
+@intrinsic
+def _gathered_one_intrinsic(typingctx: Any) -> Any:
+    """True (a compile-time constant) where one candidate's stage 2 is faster gathered: on
+    CPUs without AVX-512, whose gathers are 16 scalar reads (AVX2, 10^6 KITTI-like points:
+    the histogram pass 200 M points a CPU-second gathered, 158 through the scalar loop).
+    With AVX-512 the scalar loop stays (it measured faster there)."""
+    sig = types.boolean()
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return ir.Constant(ir.IntType(1), int(not _target_has_avx512(context)))
+
+    return sig, codegen
+
+
+# As seen from compiled code: _gathered_one() -> bool.
+_gathered_one = cast("Callable[[], bool]", _gathered_one_intrinsic)
+
+
 def _gather16(context: Any, builder: Any, base: Any, idx: Any,
               reads: tuple[tuple[Any, Any], ...], scale: int) -> None:
     """Emit, for each ``(add, dst)`` of ``reads``, ``dst[i] = the 32 bits at base + (idx[i] +
@@ -394,8 +412,13 @@ def _project_chunk(
         B[r] = np.int32((vc - np.float32(v0)) * wscale + half)
         # Pixel 0 for points that do not vote: the gathered stage 2 reads every point's
         # pixels, and a non-finite candidate would give u0, v0 from a NaN conversion.
-        Q[r] = v0 * w32 + u0 if ok else np.int32(0)
-        R[r] = np.int32(xb[r]) * ny32 if ok else np.int32(-1)
+        # Written as products with the 0/1 mask, not as selects: the same values, but with
+        # selects LLVM (llvmlite 0.50) left this loop scalar, compiled for AVX2 and for
+        # AVX-512 CPUs alike (stage 1 alone on an AVX2 CPU: 93 M points a CPU-second, 790
+        # as products).
+        keep = np.int32(ok)
+        Q[r] = (v0 * w32 + u0) * keep
+        R[r] = (np.int32(xb[r]) * ny32 + np.int32(1)) * keep - np.int32(1)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -688,13 +711,17 @@ def _scan_kernel(body: Callable[..., None], name: str) -> _ScanKernel:
 # loops. For several candidates stage 1 runs 512-bit wide where the CPU has such vectors
 # (4-5 % faster for 13 candidates); for one candidate the wide version was no faster with
 # the points in cache and 3-4 % slower with 10^7 points streaming from memory, so it stays
-# 256-bit.
+# 256-bit. Stage 2 of several candidates is the gathered one everywhere (without AVX-512 its
+# gathers are scalar reads, and its votes are still vectorised: 268 against 165 M
+# point-candidates a CPU-second through the scalar loop for 13 candidates on an AVX2 CPU);
+# of one candidate, where _gathered_one says.
 def _scan_one_version(fbc: int) -> _ScanKernel:
     def scan(P3: NDArray[np.float32], xbin: NDArray[np.uint8], starts: NDArray[np.int64],
              T: NDArray[np.float32], intr: NDArray[np.float32], img: NDArray[np.uint16],
              img_off: NDArray[np.int64], img_wh: NDArray[np.int64], soft: bool,
              hist: NDArray[np.float64]) -> None:
-        _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, False, fbc)
+        _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist,
+                   _gathered_one(), fbc)
 
     return _scan_kernel(scan, f"_scan_one_fb{fbc}")
 
@@ -705,8 +732,7 @@ def _scan_many_version(fbc: int) -> _ScanKernel:
              img_off: NDArray[np.int64], img_wh: NDArray[np.int64], soft: bool,
              hist: NDArray[np.float64]) -> None:
         _wide_vectors()
-        _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist,
-                   _vector_gathers(), fbc)
+        _scan_body(P3, xbin, starts, T, intr, img, img_off, img_wh, soft, hist, True, fbc)
 
     return _scan_kernel(scan, f"_scan_many_fb{fbc}")
 
