@@ -84,6 +84,9 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
     # 8.6 mm down and 0.051 deg of pitch, which keeps points 10 m deep in place); the
     # principal-axis rounds end 0.03 units from it. That peak is the statistic's own, 3.1
     # mm / 0.024 deg out along the ridge from the truth (the ridge offset in docs/targetless.md).
+    # Measured again on another machine, where the same code and seeds give other bits: 0.35
+    # and 0.14, and from starts one unit out either side the rounds end 0.15 units from the
+    # peak, on their side; the top is that flat.
     ds = draw_spinning_lidar(spinning_lidar_scene(10003, scene="street", n_scans=10,
                                                   width=414, height=125), 1)
     obs = dataclasses.replace(ds.observations, nominal=ds.truth.primary.T)
@@ -95,7 +98,8 @@ def test_on_a_street_it_climbs_the_ridge_the_axis_search_stopped_on() -> None:
                       None).primary.T
     cost = _default_cost(obs)
     assert cost(new[None])[0] > cost(old[None])[0]
-    assert abs(_ridge_peak(cost, new, 1.0)) < 0.1 < 0.3 < abs(_ridge_peak(cost, old, 1.0))
+    short_new, short_old = abs(_ridge_peak(cost, new, 1.0)), abs(_ridge_peak(cost, old, 1.0))
+    assert short_new < 0.2 < 0.3 < short_old and short_new < 0.5 * short_old
 
 
 def test_ridge_scan_auto_is_the_default_and_off_on_laser_lines() -> None:

@@ -129,17 +129,22 @@ def test_the_frame_jackknife_adds_the_frames_spread_of_the_offset() -> None:
     # three stops at 207 x 63 (16 px blocks, so that the covariance has enough of them),
     # from the truth: each leave-one-out run estimates its own offset; their spread joins
     # the model's sigma (as the pose's jackknife covariance joins the CRLB's). Measured:
-    # 29.05 ms; the three 24.19-32.32 ms, a jackknife of 5.32 ms; sigma 8.10 ms
+    # 29.05 ms; the three 24.19-32.32 ms, a jackknife of 5.32 ms; sigma 8.10 ms. Measured again
+    # on another machine, where the same code and seeds give other bits: 27.39 ms; 19.68-25.36
+    # ms, a jackknife of 3.31 ms; sigma 7.10 ms. A run on two of the three frames has about
+    # sqrt(3/2) times the sigma of all three: each is held to twice that.
     _, diag = mi_from_truth(_street(0.03, n_scans=3, width=207, height=63),
                             estimate_clock_offset=True, frame_jackknife=True,
                             covariance_block_px=16.0)
     jk = diag["frame_jackknife"]
     offsets = np.array(jk["clock_offsets_ms"])
-    assert offsets.shape == (3,) and np.all(np.abs(offsets - 30.0) < 10.0)
+    sigma = diag["clock_offset_sigma_ms"]
+    assert 2.0 < sigma < 15.0
+    assert offsets.shape == (3,) and np.all(np.abs(offsets - 30.0) < 2 * np.sqrt(1.5) * sigma)
     spread = np.sqrt(2 / 3 * np.sum((offsets - offsets.mean()) ** 2))
     assert jk["clock_offset_sigma_ms"] == pytest.approx(spread, abs=2e-3)
     model = diag["clock_offset_crlb_sigma_ms"]
-    assert diag["clock_offset_sigma_ms"] >= max(spread, model)
+    assert sigma >= max(spread, model)
 
 
 def test_a_constant_speed_cannot_tell_the_offset_from_the_mount() -> None:
