@@ -216,7 +216,7 @@ def test_camera_info_files_that_are_no_stereo_set(tmp_path: Path) -> None:
     # single cameras' files say nothing about a rig: None, and the dataset asks for T_cam_rig
     assert stereo_rig_from_ros([paths["ost.yaml"], paths["ost.yaml"]]) is None
     assert stereo_rig_from_ros([paths["plain.yaml"], paths["right.yaml"]]) is None
-    with pytest.raises(InputFormatError, match="give the reference \\(left\\) camera's file first"):
+    with pytest.raises(InputFormatError, match="give the reference \\(left\\) camera first"):
         stereo_rig_from_ros([paths["right.yaml"], paths["left.yaml"]])
     doc = yaml.safe_load(right)
     doc["projection_matrix"]["data"][0] += 1.0  # another rectified focal length

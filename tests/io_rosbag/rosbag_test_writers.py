@@ -66,15 +66,14 @@ class Msgs:
             header=hdr, format=fmt, data=np.frombuffer(data, dtype=np.uint8).copy())
 
     def camera_info(self, hdr: Any, w: int, h: int, model: str, K: np.ndarray,
-                    D: np.ndarray) -> Any:
+                    D: np.ndarray, R: Any = None, P: Any = None) -> Any:
+        """A CameraInfo; without ``R`` and ``P`` a single camera's (R = I, P = [K | 0])."""
         roi = self.t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0,
                                                          width=0, do_rectify=False)
-        P = np.zeros(12)
-        P[:3] = K[0]
-        P[4:7] = K[1]
-        P[8:11] = K[2]
+        R = np.eye(3) if R is None else np.asarray(R, dtype=np.float64)
+        P = np.c_[K, np.zeros(3)] if P is None else np.asarray(P, dtype=np.float64)
         mats = {"d": np.asarray(D, dtype=np.float64), "k": np.asarray(K, np.float64).ravel(),
-                "r": np.eye(3).ravel(), "p": P}
+                "r": R.ravel(), "p": P.ravel()}
         if self.ros1:
             mats = {k.upper(): v for k, v in mats.items()}
         return self.t["sensor_msgs/msg/CameraInfo"](

@@ -12,6 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "io_rosbag"))
@@ -62,12 +63,26 @@ def _image_msg(m: Msgs, img: Image, rgb: bool) -> Any:
     return m.image(_hdr(m, img.stamp, img.frame), "mono8", h, w, w, px.tobytes())
 
 
-def _info_msg(m: Msgs, cam: Any, t: float, zero_focal: bool = False) -> Any:
+def _info_msg(m: Msgs, cam: Any, t: float, zero_focal: bool = False,
+              rect: tuple[Any, Any] | None = None) -> Any:
     K = np.array(cam.K, dtype=np.float64)
     if zero_focal:
         K[0, 0] = 0.0
+    R, P = rect if rect is not None else (None, None)
     return m.camera_info(_hdr(m, t, cam.frame), cam.width, cam.height, "plumb_bob", K,
-                         np.asarray(cam.dist, dtype=np.float64))
+                         np.asarray(cam.dist, dtype=np.float64), R, P)
+
+
+def stereo_rectification(cameras: Any, T_cam1_cam0: Any) -> list[tuple[Any, Any]]:
+    """``(R, P)`` of each camera of a pair, as a stereo calibration's CameraInfo carries
+    them (OpenCV's ``stereoRectify``: its R1 R2 P1 P2 are ROS's R and P)."""
+    c0, c1 = cameras
+    T = np.asarray(T_cam1_cam0, dtype=np.float64)
+    R1, R2, P1, P2, *_ = cv2.stereoRectify(
+        np.asarray(c0.K, np.float64), np.asarray(c0.dist, np.float64)[:5],
+        np.asarray(c1.K, np.float64), np.asarray(c1.dist, np.float64)[:5],
+        (c0.width, c0.height), T[:3, :3], T[:3, 3].reshape(3, 1), alpha=0)
+    return [(R1, P1), (R2, P2)]
 
 
 def _cloud_msg(m: Msgs, c: PointCloud) -> Any:
@@ -218,25 +233,30 @@ def cam_topics(k: int) -> tuple[str, str]:
     return f"/cam{k}/image_raw", f"/cam{k}/camera_info"
 
 
-def camera_records(m: Msgs, cameras: Any, images: Any) -> list[tuple[str, str, int, Any]]:
-    """The CameraInfo and Image records of one frame's images, camera k on ``cam_topics(k)``."""
+def camera_records(m: Msgs, cameras: Any, images: Any,
+                   rects: Any = None) -> list[tuple[str, str, int, Any]]:
+    """The CameraInfo and Image records of one frame's images, camera k on ``cam_topics(k)``
+    (with ``rects``, camera k's CameraInfo carries ``rects[k]``'s R and P)."""
     recs: list[tuple[str, str, int, Any]] = []
     for k, (cam, img) in enumerate(zip(cameras, images, strict=True)):
         image, info = cam_topics(k)
         recs.append((info, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
-                     _info_msg(m, cam, img.stamp)))
+                     _info_msg(m, cam, img.stamp, rect=None if rects is None else rects[k])))
         recs.append((image, "sensor_msgs/msg/Image", stamp_ns(img.stamp),
                      _image_msg(m, img, False)))
     return recs
 
 
 def write_rig_scan_image_bag(base: Path, storage: str, obs: ScanImageObservations,
-                             link: bool = True, extra_image_at: float | None = None) -> Path:
+                             link: bool = True, extra_image_at: float | None = None,
+                             rectified: bool = False) -> Path:
     """Every camera's images and CameraInfo, the sweeps, the rig and the nominal on /tf_static.
 
     Camera k > 0 is tied to camera 0 by ``T_cam_rig[k]`` (unless ``link`` is false); with
-    ``extra_image_at`` camera 1 has one image more, with no sweep or camera-0 partner.
+    ``extra_image_at`` camera 1 has one image more, with no sweep or camera-0 partner; with
+    ``rectified`` a pair's CameraInfo carry its stereo rectification.
     """
+    rects = stereo_rectification(obs.cameras, obs.T_cam_rig[1]) if rectified else None
     m = Msgs(storage)
     c0 = obs.cameras[0]
     tf = [m.transform_stamped(_hdr(m, 0.0, c0.frame), obs.lidar_frame, obs.nominal)]
@@ -246,7 +266,7 @@ def write_rig_scan_image_bag(base: Path, storage: str, obs: ScanImageObservation
     recs: list[tuple[str, str, int, Any]] = [
         ("/tf_static", "tf2_msgs/msg/TFMessage", stamp_ns(0.0), m.tf_message(tf))]
     for fr in obs.frames:
-        recs += camera_records(m, obs.cameras, fr.images)
+        recs += camera_records(m, obs.cameras, fr.images, rects)
         recs.append((CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns(fr.cloud.stamp),
                      _cloud_msg(m, fr.cloud)))
     if extra_image_at is not None:
@@ -258,16 +278,24 @@ def write_rig_scan_image_bag(base: Path, storage: str, obs: ScanImageObservation
 
 
 def write_pushbroom_bag(base: Path, storage: str, obs: Any, odometry: bool = True,
-                        T_base_lrf: np.ndarray | None = None) -> Path:
+                        T_base_lrf: np.ndarray | None = None, rectified: bool = False) -> Path:
     """A push-broom drive: the rig's images + CameraInfo, the LRF scans, the base's poses
     (as Odometry, or as /tf ``world`` -> ``base`` when ``odometry`` is false), and each
-    camera's mounting ``T_cam_base`` (and ``T_base_lrf`` if given) on /tf_static."""
+    camera's mounting ``T_cam_base`` (and ``T_base_lrf`` if given) on /tf_static; with
+    ``rectified``, camera 0's mounting alone, and the pair's CameraInfo carry its stereo
+    rectification."""
     m = Msgs(storage)
     d = obs.drives[0]
     base_frame = obs.rig.rig_frame
+    mounted = list(zip(obs.cameras, obs.T_cam_base, strict=True))
+    rects = None
+    if rectified:
+        T0, T1 = obs.T_cam_base
+        rects = stereo_rectification(obs.cameras, T1 @ se3.inverse(T0))
+        mounted = mounted[:1]
     # A tf tree: the base is every camera's parent.
     tf = [m.transform_stamped(_hdr(m, 0.0, base_frame), cam.frame, se3.inverse(T))
-          for cam, T in zip(obs.cameras, obs.T_cam_base, strict=True)]
+          for cam, T in mounted]
     if T_base_lrf is not None:
         tf.append(m.transform_stamped(_hdr(m, 0.0, base_frame), obs.lrf_frame, T_base_lrf))
     recs: list[tuple[str, str, int, Any]] = [
@@ -276,7 +304,7 @@ def write_pushbroom_bag(base: Path, storage: str, obs: Any, odometry: bool = Tru
         image, info = cam_topics(k)
         for img in seq:
             recs.append((info, "sensor_msgs/msg/CameraInfo", stamp_ns(img.stamp),
-                         _info_msg(m, cam, img.stamp)))
+                         _info_msg(m, cam, img.stamp, rect=None if rects is None else rects[k])))
             recs.append((image, "sensor_msgs/msg/Image", stamp_ns(img.stamp),
                          _image_msg(m, img, False)))
     for s in d.scans:

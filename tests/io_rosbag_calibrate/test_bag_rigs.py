@@ -79,8 +79,66 @@ def test_rig_without_mounting_is_refused(tmp_path: Path, stereo: Any, capsys: An
     assert main(["calibrate", "mi", str(bag), "--camera-topic", RIG_TOPICS, "--lidar-topic",
                  CLOUD, "-o", str(out)]) == 1
     err = capsys.readouterr().err.strip()
-    assert "/tf_static does not link camera 'cam1' to 'cam0'" in err
+    assert ("/tf_static does not link camera 'cam1' to 'cam0', and the CameraInfo messages "
+            "carry no stereo rectification" in err)
     assert len(err.splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.parametrize("storage", ["ros1", "mcap"])
+def test_stereo_rig_from_the_camera_info_rectification(tmp_path: Path, stereo: Any,
+                                                       storage: str, capsys: Any) -> None:
+    """A stereo driver's CameraInfo (R, P of one stereo calibration) place the pair when
+    /tf_static does not link the cameras: the rig exact, the read notes say so, and the
+    rig calibrates as from the transforms."""
+    obs0 = stereo.observations
+    bag = write_rig_scan_image_bag(tmp_path / "run", storage, obs0, link=False, rectified=True)
+    opts = {"kind": "scan-image", "camera_topic": RIG_TOPICS, "lidar_topic": CLOUD}
+    obs = read_bag_observations(bag, opts)
+    np.testing.assert_allclose(obs.T_cam_rig[1], obs0.T_cam_rig[1], rtol=0, atol=1e-12)
+    baseline = 100 * np.linalg.norm(obs0.T_cam_rig[1][:3, 3])
+    assert obs.rig_report == (
+        "cameras placed by their CameraInfo's stereo rectification (R, P): "
+        f"cam1 {baseline:.1f} cm from cam0 (/tf_static does not link camera 'cam1' to 'cam0')")
+    # With the link on /tf_static as well, the transforms place the pair and no note is made.
+    linked = write_rig_scan_image_bag(tmp_path / "linked", storage, obs0, rectified=True)
+    assert read_bag_observations(linked, opts).rig_report is None
+
+    out = tmp_path / "result.yaml"
+    assert main(["calibrate", "mi", str(bag), "--camera-topic", RIG_TOPICS, "--lidar-topic",
+                 CLOUD, "-o", str(out)]) == 0
+    assert f"  rig: {obs.rig_report}" in capsys.readouterr().out.splitlines()
+    errs = compare_results(load_result(out), stereo.truth)
+    assert len(errs) == 2 and max(e.translation_m for e in errs) < 0.03
+
+
+def test_stereo_rectification_out_of_turn_is_refused(tmp_path: Path, stereo: Any,
+                                                     capsys: Any) -> None:
+    """The right camera's CameraInfo named first: refused by name, nothing written."""
+    bag = write_rig_scan_image_bag(tmp_path / "run", "sqlite3", stereo.observations,
+                                   link=False, rectified=True)
+    out = tmp_path / "result.yaml"
+    swapped = f"{cam_topics(1)[1]},{cam_topics(0)[1]}"
+    assert main(["calibrate", "mi", str(bag), "--camera-topic", RIG_TOPICS, "--lidar-topic",
+                 CLOUD, "--camera-info-topic", swapped, "-o", str(out)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and not out.exists()
+    assert ("topic '/cam1/camera_info': CameraInfo: P of camera 0 has a translation" in err
+            and "give the reference (left) camera first" in err)
+
+
+def test_pushbroom_rig_placed_by_the_camera_info_rectification(tmp_path: Path,
+                                                               drive: Any) -> None:
+    """Only camera 0 mounted on /tf_static: camera 1's mounting on the base is its stereo
+    rectification's transform from camera 0 composed with camera 0's."""
+    obs0 = drive.observations
+    bag = write_pushbroom_bag(tmp_path / "run", "mcap", obs0, rectified=True)
+    obs = read_bag_observations(bag, {"kind": "pushbroom-rig", "camera_topic": RIG_TOPICS,
+                                      "lidar_topic": SCAN, "odometry_topic": ODOM})
+    for a, b in zip(obs.T_cam_base, obs0.T_cam_base, strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert obs.rig_report.startswith("cameras placed by their CameraInfo's stereo "
+                                     "rectification (R, P): cam1 24.0 cm from cam0 ")
+    assert obs.rig_report.endswith("(/tf_static does not link camera 'cam1' to 'base')")
 
 
 def test_pushbroom_drive_from_a_bag(tmp_path: Path, drive: Any, capsys: Any) -> None:

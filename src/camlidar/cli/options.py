@@ -118,12 +118,14 @@ def method_kind(method_name: str) -> str | None:
 
 def print_read_notes(observations: Any) -> None:
     """Print how a foreign recording (a ROS bag, a KITTI folder) was read: the pairing
-    reports, the frames chosen and the deskewing, one indented line each, as every command
-    that reads DATA does."""
+    reports, the frames chosen, the deskewing and where a rig's mounting came from when
+    not from the transforms, one indented line each, as every command that reads DATA
+    does."""
     for sync in getattr(observations, "sync_reports", ()):
         for line in sync.summary().splitlines():
             print(f"  sync: {line}")
-    for label, attr in (("frames", "frames_report"), ("deskew", "deskew_report")):
+    for label, attr in (("frames", "frames_report"), ("deskew", "deskew_report"),
+                        ("rig", "rig_report")):
         note = getattr(observations, attr, None)
         if note:
             print(f"  {label}: {note}")

@@ -32,7 +32,13 @@ from camlidar.geometry import se3
 from camlidar.geometry.camera import FisheyeCamera, PinholeCamera
 from camlidar.io.yaml_file import read_yaml
 
-__all__ = ["camera_from_ros", "read_camera_file", "read_one_camera", "stereo_rig_from_ros"]
+__all__ = [
+    "camera_from_ros",
+    "read_camera_file",
+    "read_one_camera",
+    "rig_from_rectification",
+    "stereo_rig_from_ros",
+]
 
 F64 = NDArray[np.float64]
 Camera = PinholeCamera | FisheyeCamera
@@ -200,17 +206,10 @@ def stereo_rig_from_ros(paths: Sequence[str | Path]) -> tuple[F64, ...] | None:
     """``T_cam_rig`` of the cameras of ROS camera_info files from one stereo calibration
     (``camera_calibration``'s stereo ``ost.yaml`` files, or a stereo driver's), camera 0 the
     rig; None when the files carry no stereo geometry (no ``rectification_matrix`` or
-    ``projection_matrix``, or every projection without a translation, as a single camera's).
-
-    ROS's ``R_i`` turns camera i's points into the pair's rectified orientation, and
-    ``P_i = K' [I | t_i]`` with ``t_i`` the rectified camera 0's origin in rectified camera
-    i (``t = (-B, 0, 0)`` for a right camera ``B`` to the right). So
-    ``p_i = R_i^T (R_0 p_0 + t_i)``: ``T_cami_cam0 = [R_i^T R_0 | R_i^T t_i]``.
-    Raises InputFormatError when the files are not one rectified set: camera 0's projection
-    with a translation (files out of turn), projections with different ``K'``, or a
-    rectification that is no rotation.
+    ``projection_matrix``, or as a single camera's: see :func:`rig_from_rectification`).
+    Raises InputFormatError as :func:`rig_from_rectification` does.
     """
-    Rs, Ps = [], []
+    rects = []
     for path in paths:
         p = Path(path)
         doc = read_yaml(p, "camera file")
@@ -221,30 +220,55 @@ def stereo_rig_from_ros(paths: Sequence[str | Path]) -> tuple[F64, ...] | None:
         P = _ros_matrix(doc, "projection_matrix", (3, 4), where)
         if R is None or P is None:
             return None
+        rects.append((R, P, where))
+    return rig_from_rectification(rects, ("rectification_matrix", "projection_matrix"))
+
+
+def rig_from_rectification(rects: Sequence[tuple[F64, F64, str]],
+                           names: tuple[str, str]) -> tuple[F64, ...] | None:
+    """``T_cam_rig`` (4, 4) of each camera of one rectified stereo set, camera 0 the rig, from
+    each camera's ROS rectification ``R`` (3, 3) and projection ``P`` (3, 4), given as
+    ``(R, P, where)`` with ``where`` naming the camera in messages and ``names`` the two
+    fields as the source spells them (a file's ``rectification_matrix``, a message's ``R``).
+
+    ROS's ``R_i`` turns camera i's points into the pair's rectified orientation, and
+    ``P_i = K' [I | t_i]`` with ``t_i`` the rectified camera 0's origin in rectified camera
+    i (``t = (-B, 0, 0)`` for a right camera ``B`` to the right). So
+    ``p_i = R_i^T (R_0 p_0 + t_i)``: ``T_cami_cam0 = [R_i^T R_0 | R_i^T t_i]``.
+
+    None when the set says nothing about a rig: an ``R`` or ``P`` all zeros (an uncalibrated
+    driver's), or every projection without a translation (single cameras'). Raises
+    InputFormatError when it is not one rectified set: camera 0's projection with a
+    translation (cameras out of turn), projections with different ``K'``, or a
+    rectification that is no rotation.
+    """
+    r_name, p_name = names
+    if any(not np.any(R) or not np.any(P) for R, P, _ in rects):
+        return None
+    for R, _, where in rects:
         if not (np.allclose(R.T @ R, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0):
-            raise InputFormatError(f"{where}: rectification_matrix is not a rotation")
-        Rs.append(R)
-        Ps.append(P)
-    K0 = Ps[0][:, :3]
+            raise InputFormatError(f"{where}: {r_name} is not a rotation")
+    (_, P0, where0), others = rects[0], rects[1:]
+    K0 = P0[:, :3]
     if not (K0[0, 0] > 0 and K0[1, 1] > 0 and K0[2, 2] == 1.0):
-        raise InputFormatError(f"{paths[0]}: ROS camera_info: projection_matrix has no "
-                               "rectified camera matrix (fx', fy' > 0, last row 0 0 1 t)")
-    t = [np.linalg.solve(K0, P[:, 3]) for P in Ps]
+        raise InputFormatError(f"{where0}: {p_name} has no rectified camera matrix "
+                               "(fx', fy' > 0, last row 0 0 1 t)")
+    t = [np.linalg.solve(K0, P[:, 3]) for _, P, _ in rects]
     if not any(np.any(ti != 0.0) for ti in t):
-        return None  # each file a single camera's: no baseline between them
+        return None  # each a single camera's: no baseline between them
     if np.any(t[0] != 0.0):
         raise InputFormatError(
-            f"{paths[0]}: ROS camera_info: projection_matrix of camera 0 has a translation "
-            f"({Ps[0][0, 3]:g}, {Ps[0][1, 3]:g}): give the reference (left) camera's file first")
-    for path, P in zip(paths[1:], Ps[1:], strict=True):
+            f"{where0}: {p_name} of camera 0 has a translation ({P0[0, 3]:g}, {P0[1, 3]:g}): "
+            "give the reference (left) camera first")
+    for _, P, where in others:
         if not np.allclose(P[:, :3], K0, rtol=1e-9, atol=1e-9):
             raise InputFormatError(
-                f"{path}: ROS camera_info: projection_matrix's camera matrix differs from "
-                f"{paths[0]}'s: not one rectified stereo set")
+                f"{where}: {p_name}'s camera matrix differs from camera 0's "
+                f"({where0}): not one rectified stereo set")
     out = [np.eye(4)]
-    for R, ti in zip(Rs[1:], t[1:], strict=True):
+    for (R, _, _), ti in zip(others, t[1:], strict=True):
         T = np.eye(4)
-        T[:3, :3] = R.T @ Rs[0]
+        T[:3, :3] = R.T @ rects[0][0]
         T[:3, 3] = R.T @ ti
         out.append(T)
     return tuple(out)

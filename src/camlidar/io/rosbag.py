@@ -2,8 +2,10 @@
 
 One function per kind of data: :func:`read_scans` (``sensor_msgs/LaserScan``),
 :func:`read_clouds` (``PointCloud2``), :func:`read_images` (``Image`` and ``CompressedImage``),
-:func:`read_camera_info` (``CameraInfo`` -> camera model), :func:`read_static_transforms` and
-:func:`lookup_static_transform` (``tf2_msgs/TFMessage`` on ``/tf_static``, chains composed),
+:func:`read_camera_info` (``CameraInfo`` -> camera model) and
+:func:`read_camera_rectification` (its ``R`` and ``P``, which place a stereo pair),
+:func:`read_static_transforms` and :func:`lookup_static_transform` (``tf2_msgs/TFMessage``
+on ``/tf_static``, chains composed),
 :func:`read_transform_trajectory` (``/tf`` chains of moving and fixed transforms,
 interpolated like a tf lookup) and :func:`read_odometry`
 (``nav_msgs/Odometry``), plus :func:`list_topics` and :func:`read_stamps` (every message's
@@ -53,6 +55,7 @@ __all__ = [
     "list_topics",
     "lookup_static_transform",
     "read_camera_info",
+    "read_camera_rectification",
     "read_clouds",
     "read_images",
     "read_odometry",
@@ -619,6 +622,28 @@ def read_camera_info(
     for _, msg, _t in _messages(path, topic, (CAMERA_INFO,)):
         fr = _frame(msg.header.frame_id, frame, topic, "header.frame_id")
         return _camera(msg, topic, fr)
+    raise InsufficientDataError(f"{path}: topic {topic!r} has no messages")
+
+
+def read_camera_rectification(
+    path: str | Path, topic: str
+) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:
+    """``(R (3, 3), P (3, 4), where)`` of the first ``CameraInfo`` message on ``topic``: the
+    rectification and projection of a stereo calibration, which place the cameras of one
+    rectified pair (:func:`~camlidar.io.camera_file.rig_from_rectification`); ``where``
+    names the topic for messages. Raises InputFormatError when they are not finite numbers.
+    """
+    where = f"topic {topic!r}: CameraInfo"
+    for _, msg, _t in _messages(path, topic, (CAMERA_INFO,)):
+        out = []
+        for name, shape in (("r", (3, 3)), ("p", (3, 4))):
+            field, values = _msg_field(msg, name)
+            a = np.asarray(values, dtype=np.float64)
+            if a.size != shape[0] * shape[1] or not np.all(np.isfinite(a)):
+                raise InputFormatError(
+                    f"{where}: field {field!r} is not {shape[0]}x{shape[1]} finite numbers")
+            out.append(a.reshape(shape))
+        return out[0], out[1], where
     raise InsufficientDataError(f"{path}: topic {topic!r} has no messages")
 
 

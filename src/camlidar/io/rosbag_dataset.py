@@ -12,7 +12,9 @@ method's kind). Options (all strings unless noted):
 ``camera_topic``
     ``sensor_msgs/Image`` or ``CompressedImage`` topic (required). scan-image and
     pushbroom-rig take a rig: several topics separated by commas, camera 0 first; the
-    cameras' mounting comes from ``/tf_static``.
+    cameras' mounting comes from ``/tf_static`` (or, when it links camera 0 but not the
+    others, from the rectification and projection of one stereo calibration, ``R`` and
+    ``P`` in the cameras' CameraInfo, which the read notes then say).
 ``lidar_topic``
     ``PointCloud2`` (scan-image) or ``LaserScan`` (the others) topic; required except for
     motion-lrf with a trajectory.
@@ -104,6 +106,7 @@ from camlidar.data.time_sync import SyncReport, clock_offset_option, pair_messag
 from camlidar.data.trajectory import Trajectory
 from camlidar.errors import CalibrationError, InputFormatError, InsufficientDataError
 from camlidar.io import rosbag
+from camlidar.io.camera_file import rig_from_rectification
 from camlidar.io.dataset import ANY_KIND, ForeignFormat, register_foreign_format
 from camlidar.io.frame_selection import DEFAULT_MAX_FRAMES, frames_note, select_frames
 from camlidar.io.point_fields import field_name_option
@@ -179,15 +182,20 @@ def _cameras(path: Path, options: Mapping[str, Any], kind: str,
             f"ROS bag: {len(topics)} camera topics but {len(infos)} camera info topics; give "
             "one per camera, in the same order"
         )
-    out = []
-    for k, topic in enumerate(topics):
-        info = infos[k] if infos else (
-            topic.rsplit("/", 1)[0] + "/camera_info" if "/" in topic else "camera_info")
-        out.append((topic, rosbag.read_camera_info(path, info)))
+    out = [(topic, rosbag.read_camera_info(path, info))
+           for topic, info in zip(topics, _camera_info_topics(options, topics), strict=True)]
     frames = [c.frame for _, c in out]
     if len(set(frames)) != len(frames):
         raise InputFormatError(f"ROS bag: the camera topics share a frame: {frames}")
     return out
+
+
+def _camera_info_topics(options: Mapping[str, Any], topics: list[str]) -> list[str]:
+    """The CameraInfo topic of each image topic: option ``camera_info_topic``, else the
+    image topic's namespace + ``/camera_info`` (``/cam0/image_raw`` -> ``/cam0/camera_info``)."""
+    return _topic_list(options, "camera_info_topic") or [
+        topic.rsplit("/", 1)[0] + "/camera_info" if "/" in topic else "camera_info"
+        for topic in topics]
 
 
 def _all_images(path: Path, topics: list[tuple[str, Any]], rd: _Read) -> list[list[Image]]:
@@ -302,21 +310,35 @@ def _static(path: Path, parent: str, child: str) -> Any:
         return None
 
 
-def _rig_mounting(path: Path, cams: list[tuple[str, Any]], body: str) -> list[Any]:
-    """``T_cam_body`` (4, 4) of every camera from ``/tf_static``; missing links raise."""
-    out = []
-    for _, cam in cams:
-        if cam.frame == body:
-            out.append(np.eye(4))
-            continue
-        T = _static(path, cam.frame, body)
-        if T is None:
-            raise InputFormatError(
-                f"{path}: /tf_static does not link camera {cam.frame!r} to {body!r}; a rig "
-                "needs the mounting of each camera"
-            )
-        out.append(T)
-    return out
+def _rig_mounting(path: Path, options: Mapping[str, Any], cams: list[tuple[str, Any]],
+                  body: str) -> tuple[list[Any], str | None]:
+    """``T_cam_body`` (4, 4) of every camera, and a note when they come from the CameraInfo
+    messages. From ``/tf_static``; or, when it links camera 0 to ``body`` but not every
+    further camera, from the rectification and projection of one stereo calibration in
+    the cameras' CameraInfo (a stereo driver publishes them, and a bag often has no
+    transform between the two optical frames): ``T_cami_body = T_cami_cam0 T_cam0_body``.
+    Raises InputFormatError when neither places every camera."""
+    linked = [np.eye(4) if cam.frame == body else _static(path, cam.frame, body)
+              for _, cam in cams]
+    missing = [cam.frame for (_, cam), T in zip(cams, linked, strict=True) if T is None]
+    if not missing:
+        return linked, None
+    unlinked = f"/tf_static does not link camera {missing[0]!r} to {body!r}"
+    T_cam0_body, cam0 = linked[0], cams[0][1].frame
+    if T_cam0_body is None:
+        raise InputFormatError(f"{path}: {unlinked}; a rig needs the mounting of each camera")
+    topics = _camera_info_topics(options, [topic for topic, _ in cams])
+    rig = rig_from_rectification(
+        [rosbag.read_camera_rectification(path, topic) for topic in topics], ("R", "P"))
+    if rig is None:
+        raise InputFormatError(
+            f"{path}: {unlinked}, and the CameraInfo messages carry no stereo rectification "
+            "(R, P with a baseline); a rig needs the mounting of each camera")
+    baselines = ", ".join(f"{cam.frame} {100 * np.linalg.norm(T[:3, 3]):.1f} cm"
+                          for (_, cam), T in zip(cams[1:], rig[1:], strict=True))
+    return [T @ T_cam0_body for T in rig], (
+        f"cameras placed by their CameraInfo's stereo rectification (R, P): {baselines} "
+        f"from {cam0} ({unlinked})")
 
 
 def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageObservations:
@@ -327,7 +349,7 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
     assert lidar_topic is not None
     tol = _tolerance(options, kind)
     (cam_topic, camera), others = cams[0], cams[1:]
-    T_cam_rig = _rig_mounting(path, cams, camera.frame)
+    T_cam_rig, rig_note = _rig_mounting(path, options, cams, camera.frame)
     # Pair by the stamps first and decode only the sweeps and images used: a long recording
     # has thousands of sweeps, of which 10-20 spread over it are what the methods need.
     image_stamps = _image_stamps(path, cam_topic, camera, rd)
@@ -387,6 +409,7 @@ def _scan_image(path: Path, options: Mapping[str, Any], rd: _Read) -> ScanImageO
     )
     object.__setattr__(obs, "deskew_report", deskew_note)
     object.__setattr__(obs, "frames_report", frames_report)
+    object.__setattr__(obs, "rig_report", rig_note)
     return _with_report(obs, report, reports)
 
 
@@ -500,7 +523,7 @@ def _pushbroom(path: Path, options: Mapping[str, Any], rd: _Read) -> PushbroomOb
     scans = rosbag.read_scans(path, lidar_topic, **rd.sensors)
     lrf_frame = _one_frame(scans, path, lidar_topic)
     traj = _vehicle_trajectory(path, options, rd)
-    T_cam_base = _rig_mounting(path, cams, traj.body)
+    T_cam_base, rig_note = _rig_mounting(path, options, cams, traj.body)
     rig = CameraRig(
         cameras={c.frame: c for _, c in cams},
         T_cam_rig={c.frame: T for (_, c), T in zip(cams, T_cam_base, strict=True)},
@@ -512,6 +535,7 @@ def _pushbroom(path: Path, options: Mapping[str, Any], rd: _Read) -> PushbroomOb
     nominal = _static(path, cams[0][1].frame, lrf_frame)
     obs = PushbroomObservations(rig, (drive,), lrf_frame, nominal,
                                 f"{path.name} /tf_static" if nominal is not None else "")
+    object.__setattr__(obs, "rig_report", rig_note)
     return _with_report(obs, None)
 
 
