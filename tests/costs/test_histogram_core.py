@@ -140,6 +140,41 @@ def test_kernel_matches_numpy_reference() -> None:
     assert np.array_equal(np.delete(with_bad, 2, axis=0), out)
 
 
+@pytest.mark.parametrize("ny", [64, 128, 512])
+def test_both_stage_2_paths_give_the_reference_votes(ny: int) -> None:
+    # The scalar vote loop and the gathered stage 2 (which path a kernel version takes
+    # depends on the CPU), for one candidate and several, soft and hard votes: the numpy
+    # reference's histograms, bit for bit; 64 and 128 grey bins take constant-width
+    # versions (fb 26, 25), 512 the general one.
+    import numba
+
+    @numba.njit(cache=False)
+    def scan(P3, xb, starts, T, intr, img, off, wh, soft, hist, gathered, fbc):  # type: ignore[no-untyped-def]
+        pk._scan_body(P3, xb, starts, T, intr, img, off, wh, soft, hist, gathered, fbc)
+
+    rng = np.random.default_rng(4)
+    n = 5000
+    P = np.c_[rng.uniform(-3, 3, n), rng.uniform(-2, 2, n), rng.uniform(-1, 8, n)]
+    P = P.astype(np.float32)
+    img = pk.quantise_image(rng.uniform(0, 1, (30, 40)).astype(np.float32), ny)
+    xb = rng.integers(0, 16, n).astype(np.uint8)
+    intr = np.array([12.0, 12.0, 20.0, 15.0], dtype=np.float32)
+    T = np.stack([se3.se3_exp(rng.normal(0, 0.05, 6))[:3] for _ in range(3)]).astype(np.float32)
+    fb = pk.image_frac_bits(ny) + 2 * pk.WEIGHT_BITS
+    fbc = fb if fb in (24, 25, 26) else 0
+    assert (fbc == 0) == (ny > 256)
+    for soft in (True, False):
+        refs = [joint_histogram_numpy(P, xb, T[m], intr, img, 16, ny, soft) for m in range(3)]
+        assert min(r.sum() for r in refs) > 500
+        for Tm, want in ((T[:1], refs[:1]), (T, refs)):
+            for gathered in (False, True):
+                hist = np.zeros((len(Tm), 16, ny))
+                scan(np.ascontiguousarray(P.T), xb, np.array([0, n], dtype=np.int64),
+                     Tm[:, None], intr[None], img.reshape(-1), np.array([0], dtype=np.int64),
+                     np.array([[40, 30]], dtype=np.int64), soft, hist, gathered, fbc)
+                assert all(np.array_equal(h, r) for h, r in zip(hist, want, strict=True))
+
+
 @pytest.mark.parametrize("avx512", [True, False])
 def test_vector_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     # The kernels' 16-lane gathers: hardware gathers where the CPU has AVX-512, else 16
