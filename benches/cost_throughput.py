@@ -63,6 +63,7 @@ import numba
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _cpu import cpu_description
 from _shared_data import DATA
 from camlidar.costs.reference import joint_histogram_float
 from camlidar.costs.scan_image_cost import (
@@ -242,8 +243,9 @@ def main() -> int:
     args = ap.parse_args()
     print("command: python benches/cost_throughput.py" + (" --quick" if args.quick else ""))
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"python {sys.version.split()[0]}, numpy {np.__version__}, numba {numba.__version__}"
+        f"machine: {platform.processor() or platform.machine()} ({cpu_description()}), "
+        f"{os.cpu_count()} CPUs, python {sys.version.split()[0]}, numpy {np.__version__}, "
+        f"numba {numba.__version__}"
     )
     if not DRIVE.is_dir():
         print(f"real data missing: {DRIVE}")
@@ -410,8 +412,9 @@ def main() -> int:
     out.mkdir(exist_ok=True)
     (out / "cost_throughput.json").write_text(
         json.dumps(
-            {"baselines": BASELINES, "allocator": allocator, "rows": rows, "quantisation": quant,
-             "rss_growth_kb": rss1 - rss0, "quick": args.quick},
+            {"cpu": cpu_description(), "baselines": BASELINES, "allocator": allocator,
+             "rows": rows, "quantisation": quant, "rss_growth_kb": rss1 - rss0,
+             "quick": args.quick},
             indent=1,
         )
     )

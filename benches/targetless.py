@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from _cpu import cpu_description
 from _output import output_path
 from _shared_data import DATA
 from camlidar.cli.options import parse_key_values
@@ -584,9 +585,10 @@ def main() -> int:
     trials = args.trials or (6 if args.quick else 20)
     sim_trials = args.sim_trials or (3 if args.quick else 20)
     print("command: python benches/targetless.py " + " ".join(sys.argv[1:]))
-    print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, python {sys.version.split()[0]}")
+    print(f"machine: {platform.machine()} ({cpu_description()}), {os.cpu_count()} CPUs, "
+          f"python {sys.version.split()[0]}")
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
-    out: dict[str, Any] = {"trials": trials, "options": extra}
+    out: dict[str, Any] = {"trials": trials, "options": extra, "cpu": cpu_description()}
     out_path = output_path(args.out)
     with threadpool_limits(1):
         if not args.skip_real:
