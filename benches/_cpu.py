@@ -2,16 +2,19 @@
 
 The histogram kernel takes a different stage 2 with AVX-512 than without it (hardware
 gathers; the scalar vote loop for one candidate), so its figures, and the targetless
-trials' times, belong to the CPU's name and whether it has AVX-512.
+trials' times, belong to the CPU's name and whether the kernels use AVX-512
+(:func:`~camlidar.costs.projection_kernel.kernels_use_avx512`).
 """
 
 from __future__ import annotations
 
+from camlidar.costs.projection_kernel import kernels_use_avx512
+
 
 def cpu_description() -> str:
-    """``'znver3, no AVX-512'``: LLVM's name of the host CPU and whether it has AVX-512F."""
+    """``'znver3, no AVX-512'``: LLVM's name of the host CPU and whether the kernels use
+    AVX-512."""
     from llvmlite import binding
 
-    features = binding.get_host_cpu_features().flatten().split(",")
-    avx512 = "AVX-512" if "+avx512f" in features else "no AVX-512"
+    avx512 = "AVX-512" if kernels_use_avx512() else "no AVX-512"
     return f"{binding.get_host_cpu_name()}, {avx512}"

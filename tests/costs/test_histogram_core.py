@@ -182,7 +182,7 @@ def test_vector_gathers_read_the_indexed_pixels(avx512: bool, monkeypatch) -> No
     import numba
 
     if avx512:
-        if not numba.njit(lambda: pk._vector_gathers())():
+        if not pk.kernels_use_avx512():
             pytest.skip("this CPU has no AVX-512: only the scalar reads can run")
     else:
         monkeypatch.setattr(pk, "_target_has_avx512", lambda context: False)

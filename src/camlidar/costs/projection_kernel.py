@@ -71,6 +71,7 @@ __all__ = [
     "ZMIN",
     "edge_kernel",
     "image_frac_bits",
+    "kernels_use_avx512",
     "quantise_image",
     "scan_histogram_kernel",
     "statistic_kernel",
@@ -200,19 +201,13 @@ def _target_has_avx512(context: Any) -> bool:
     return "+avx512f" in feats.split(",")
 
 
-@intrinsic
-def _vector_gathers_intrinsic(typingctx: Any) -> Any:
-    """True (a compile-time constant) where the 16-lane pixel gathers are hardware gathers."""
-    sig = types.boolean()
+def kernels_use_avx512() -> bool:
+    """Whether the kernels compile for a CPU with AVX-512 (numba's CPU target): their
+    16-lane gathers are hardware gathers there, and one candidate's stage 2 the scalar loop
+    (:func:`_gathered_one`); a benchmark's figures belong to this."""
+    from numba.core.registry import cpu_target
 
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return ir.Constant(ir.IntType(1), int(_target_has_avx512(context)))
-
-    return sig, codegen
-
-
-# As seen from compiled code: _vector_gathers() -> bool.
-_vector_gathers = cast("Callable[[], bool]", _vector_gathers_intrinsic)
+    return _target_has_avx512(cpu_target.target_context)
 
 
 @intrinsic
